@@ -1,0 +1,5 @@
+//! Real-time side of the bimanual grasp stack: the robot model, the planner, the executor state
+//! machine, the safety envelope and the 50 Hz driver. The executor core is pure (no I/O), so the
+//! same code runs on the wall clock, in lock-step with the simulator and in replay.
+
+pub mod model;

@@ -1,0 +1,1 @@
+//! Robot model: URDF → fixed-size kinematic chains.

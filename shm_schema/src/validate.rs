@@ -1,0 +1,399 @@
+//! Validation every receiver applies before acting on a value from another process: finite,
+//! in range, fresh. A bad message is counted and dropped, never acted on.
+//!
+//! Errors are `Copy` and carry numbers, not text, so the real-time loop can keep them without
+//! allocating; `Display` (via thiserror) renders them for people.
+
+use crate::layout::{DOF, HAND_DOF, JOINT_LIMITS, JOINT_NAMES};
+use crate::messages::{
+    grasp_flags, GraspSet, HandSense, JointState, Reason, ReasonCode, MAX_GRASPS,
+};
+use crate::tactile::{TAXELS_PER_HAND, TAXEL_MAX_RAW};
+
+/// Largest force an RH56DFTP actuator reports (FORCE_ACT range ±4000 gf), N.
+pub const HAND_FORCE_RANGE_N: f64 = 4000.0 * 9.806_65 / 1000.0;
+
+/// What was wrong with a value.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum ValidationError {
+    /// A joint value was NaN or infinite.
+    #[error("{field} of joint {} = {value} is not finite", JOINT_NAMES[*.joint])]
+    NonFinite {
+        /// Which array.
+        field: &'static str,
+        /// Index in the 26-vector.
+        joint: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A joint value was below its limit.
+    #[error("joint {} = {value:.3} rad is below its limit {limit:.3} rad", JOINT_NAMES[*.joint])]
+    BelowLimit {
+        /// Index in the 26-vector.
+        joint: usize,
+        /// The value, rad.
+        value: f64,
+        /// The limit, rad.
+        limit: f64,
+    },
+    /// A joint value was above its limit.
+    #[error("joint {} = {value:.3} rad is above its limit {limit:.3} rad", JOINT_NAMES[*.joint])]
+    AboveLimit {
+        /// Index in the 26-vector.
+        joint: usize,
+        /// The value, rad.
+        value: f64,
+        /// The limit, rad.
+        limit: f64,
+    },
+    /// A hand force was not finite or out of the sensor's range.
+    #[error("force of hand {hand} actuator {actuator} = {value} N is outside ±{range:.1} N")]
+    ForceOutOfRange {
+        /// 0 = left, 1 = right.
+        hand: usize,
+        /// Actuator index in the hand.
+        actuator: usize,
+        /// The value, N.
+        value: f64,
+        /// The range, N.
+        range: f64,
+    },
+    /// A taxel was above the sensor's range.
+    #[error("taxel {taxel} of hand {hand} = {value} is above {max}")]
+    TaxelOutOfRange {
+        /// 0 = left, 1 = right.
+        hand: usize,
+        /// Taxel index.
+        taxel: usize,
+        /// Raw value.
+        value: u16,
+        /// Largest raw value.
+        max: u16,
+    },
+    /// The message's seq did not advance.
+    #[error("seq {seq} does not advance past {last_seq}")]
+    NotNewer {
+        /// Received seq.
+        seq: u64,
+        /// Last accepted seq.
+        last_seq: u64,
+    },
+    /// A grasp set's count was out of range.
+    #[error("grasp set count {count} is outside 1..={max}")]
+    BadCount {
+        /// Received count.
+        count: u32,
+        /// Largest allowed.
+        max: usize,
+    },
+    /// A grasp set had no candidate flagged valid.
+    #[error("grasp set holds no candidate flagged valid")]
+    NoValidCandidate,
+    /// A service prefix was malformed.
+    #[error("service prefix must be 1-64 characters of letters, digits, '_', '-', '/'")]
+    BadServicePrefix,
+}
+
+impl ValidationError {
+    /// The same fact as a wire [`Reason`] for `ExecutorStatus`.
+    pub fn to_reason(&self, cycle: u64) -> Reason {
+        let none = Reason::NO_JOINT;
+        match *self {
+            ValidationError::NonFinite { joint, value, .. } => {
+                Reason::new(ReasonCode::NonFinite, joint as u32, value, 0.0, cycle)
+            }
+            ValidationError::BelowLimit {
+                joint,
+                value,
+                limit,
+            } => Reason::new(ReasonCode::BelowLimit, joint as u32, value, limit, cycle),
+            ValidationError::AboveLimit {
+                joint,
+                value,
+                limit,
+            } => Reason::new(ReasonCode::AboveLimit, joint as u32, value, limit, cycle),
+            ValidationError::ForceOutOfRange {
+                hand,
+                actuator,
+                value,
+                range,
+            } => Reason::new(
+                ReasonCode::SensorOutOfRange,
+                (14 + hand * HAND_DOF + actuator) as u32,
+                value,
+                range,
+                cycle,
+            ),
+            ValidationError::TaxelOutOfRange {
+                hand, value, max, ..
+            } => Reason::new(
+                ReasonCode::SensorOutOfRange,
+                (14 + hand * HAND_DOF) as u32,
+                f64::from(value),
+                f64::from(max),
+                cycle,
+            ),
+            ValidationError::NotNewer { seq, last_seq } => Reason::new(
+                ReasonCode::SeqRegressed,
+                none,
+                seq as f64,
+                last_seq as f64,
+                cycle,
+            ),
+            ValidationError::BadCount { count, max } => Reason::new(
+                ReasonCode::BadCount,
+                none,
+                f64::from(count),
+                max as f64,
+                cycle,
+            ),
+            ValidationError::NoValidCandidate => {
+                Reason::new(ReasonCode::NoValidCandidate, none, 0.0, 0.0, cycle)
+            }
+            ValidationError::BadServicePrefix => {
+                Reason::new(ReasonCode::NonFinite, none, f64::NAN, 0.0, cycle)
+            }
+        }
+    }
+}
+
+/// Every value of `values` finite.
+pub fn check_finite(field: &'static str, values: &[f64; DOF]) -> Result<(), ValidationError> {
+    for (joint, &value) in values.iter().enumerate() {
+        if !value.is_finite() {
+            return Err(ValidationError::NonFinite {
+                field,
+                joint,
+                value,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Every position finite and within its joint limits widened by `tolerance_rad`.
+pub fn check_positions(
+    field: &'static str,
+    positions_rad: &[f64; DOF],
+    tolerance_rad: f64,
+) -> Result<(), ValidationError> {
+    check_finite(field, positions_rad)?;
+    for (joint, (&value, limit)) in positions_rad.iter().zip(JOINT_LIMITS.iter()).enumerate() {
+        if value < limit.lower_rad - tolerance_rad {
+            return Err(ValidationError::BelowLimit {
+                joint,
+                value,
+                limit: limit.lower_rad,
+            });
+        }
+        if value > limit.upper_rad + tolerance_rad {
+            return Err(ValidationError::AboveLimit {
+                joint,
+                value,
+                limit: limit.upper_rad,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A goal (q*, finger preshape): finite and strictly inside the joint limits.
+pub fn validate_goal(joints_rad: &[f64; DOF]) -> Result<(), ValidationError> {
+    check_positions("goal", joints_rad, 0.0)
+}
+
+/// A measured joint state: finite everywhere, positions within limits widened by
+/// `tolerance_rad` (servos overshoot a little; the hardware reports slightly past its stops).
+pub fn validate_joint_state(
+    state: &JointState,
+    tolerance_rad: f64,
+) -> Result<(), ValidationError> {
+    check_positions("position", &state.position_rad, tolerance_rad)?;
+    check_finite("velocity", &state.velocity_rad_s)?;
+    check_finite("effort", &state.effort_nm)
+}
+
+/// Hand sensing: forces finite and within the sensor's range, taxels within 12 bits.
+pub fn validate_hand_sense(sense: &HandSense) -> Result<(), ValidationError> {
+    for (hand, forces) in sense.force_n.iter().enumerate() {
+        for (actuator, &value) in forces.iter().enumerate() {
+            if !value.is_finite() || value.abs() > HAND_FORCE_RANGE_N {
+                return Err(ValidationError::ForceOutOfRange {
+                    hand,
+                    actuator,
+                    value,
+                    range: HAND_FORCE_RANGE_N,
+                });
+            }
+        }
+    }
+    for (hand, taxels) in sense.tactile.iter().enumerate() {
+        debug_assert_eq!(taxels.len(), TAXELS_PER_HAND);
+        if let Some((taxel, &value)) = taxels
+            .iter()
+            .enumerate()
+            .find(|(_, &v)| v > TAXEL_MAX_RAW)
+        {
+            return Err(ValidationError::TaxelOutOfRange {
+                hand,
+                taxel,
+                value,
+                max: TAXEL_MAX_RAW,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// A grasp set: count in range, and the best-scoring candidate flagged valid whose goal passes
+/// [`validate_goal`]. Returns its index. Candidates that fail are skipped; when none passes,
+/// the first failure of a valid-flagged candidate is returned (or NoValidCandidate).
+pub fn validate_grasp_set(set: &GraspSet) -> Result<usize, ValidationError> {
+    if set.count == 0 || set.count as usize > MAX_GRASPS {
+        return Err(ValidationError::BadCount {
+            count: set.count,
+            max: MAX_GRASPS,
+        });
+    }
+    let mut best: Option<(usize, f64)> = None;
+    let mut first_error = None;
+    for (index, candidate) in set.candidates[..set.count as usize].iter().enumerate() {
+        if candidate.flags & grasp_flags::VALID == 0 {
+            continue;
+        }
+        match validate_goal(&candidate.joints_rad) {
+            Ok(()) => {
+                let score = if candidate.score.is_finite() {
+                    candidate.score
+                } else {
+                    f64::NEG_INFINITY
+                };
+                if best.is_none_or(|(_, best_score)| score > best_score) {
+                    best = Some((index, score));
+                }
+            }
+            Err(error) => {
+                first_error.get_or_insert(error);
+            }
+        }
+    }
+    match (best, first_error) {
+        (Some((index, _)), _) => Ok(index),
+        (None, Some(error)) => Err(error),
+        (None, None) => Err(ValidationError::NoValidCandidate),
+    }
+}
+
+/// Freshness by sequence number: a message is new only if its seq is above the last accepted.
+pub fn check_newer(seq: u64, last_seq: u64) -> Result<(), ValidationError> {
+    if seq > last_seq {
+        Ok(())
+    } else {
+        Err(ValidationError::NotNewer { seq, last_seq })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::{GraspCandidate, Zeroable};
+
+    fn mid_pose() -> [f64; DOF] {
+        let mut q = [0.0; DOF];
+        for (value, limit) in q.iter_mut().zip(JOINT_LIMITS.iter()) {
+            *value = 0.5 * (limit.lower_rad + limit.upper_rad);
+        }
+        q
+    }
+
+    #[test]
+    fn nan_goal_is_rejected_naming_the_joint() {
+        let mut goal = mid_pose();
+        goal[5] = f64::NAN;
+        let error = validate_goal(&goal).expect_err("NaN must be rejected");
+        assert!(matches!(error, ValidationError::NonFinite { joint: 5, .. }));
+        assert!(error.to_string().contains("left_wrist_pitch_joint"));
+    }
+
+    #[test]
+    fn out_of_range_goal_is_rejected_with_value_and_limit() {
+        let mut goal = mid_pose();
+        goal[3] = 3.4;
+        let error = validate_goal(&goal).expect_err("above limit");
+        assert_eq!(
+            error.to_string(),
+            "joint left_elbow_joint = 3.400 rad is above its limit 3.180 rad"
+        );
+        goal[3] = 0.0;
+        goal[20] = -0.1;
+        assert!(matches!(
+            validate_goal(&goal),
+            Err(ValidationError::BelowLimit { joint: 20, .. })
+        ));
+    }
+
+    #[test]
+    fn measured_state_gets_a_tolerance_but_not_infinity() {
+        let mut state = JointState::zeroed();
+        state.position_rad = mid_pose();
+        state.position_rad[14] = -0.01;
+        assert!(validate_joint_state(&state, 0.05).is_ok());
+        state.velocity_rad_s[2] = f64::INFINITY;
+        assert!(validate_joint_state(&state, 0.05).is_err());
+    }
+
+    #[test]
+    fn hand_sense_rejects_nan_force_and_overflowing_taxel() {
+        let mut sense = HandSense::zeroed();
+        assert!(validate_hand_sense(&sense).is_ok());
+        sense.force_n[1][3] = f64::NAN;
+        assert!(matches!(
+            validate_hand_sense(&sense),
+            Err(ValidationError::ForceOutOfRange { hand: 1, actuator: 3, .. })
+        ));
+        sense.force_n[1][3] = 1.0;
+        sense.tactile[0][17] = 5000;
+        assert!(matches!(
+            validate_hand_sense(&sense),
+            Err(ValidationError::TaxelOutOfRange { hand: 0, taxel: 17, .. })
+        ));
+    }
+
+    #[test]
+    fn grasp_set_picks_the_best_valid_candidate() {
+        let mut set = GraspSet::zeroed();
+        assert!(matches!(
+            validate_grasp_set(&set),
+            Err(ValidationError::BadCount { .. })
+        ));
+        let good = GraspCandidate {
+            joints_rad: mid_pose(),
+            score: 0.5,
+            flags: grasp_flags::VALID,
+            reserved: 0,
+        };
+        let mut bad = good;
+        bad.joints_rad[0] = f64::NAN;
+        bad.score = 9.0;
+        let mut better = good;
+        better.score = 0.9;
+        set.count = 3;
+        set.candidates[0] = good;
+        set.candidates[1] = bad;
+        set.candidates[2] = better;
+        assert_eq!(validate_grasp_set(&set), Ok(2));
+        set.count = 2;
+        set.candidates[0].flags = 0;
+        assert!(matches!(
+            validate_grasp_set(&set),
+            Err(ValidationError::NonFinite { .. })
+        ));
+    }
+
+    #[test]
+    fn seq_must_advance() {
+        assert!(check_newer(5, 4).is_ok());
+        assert!(check_newer(4, 4).is_err());
+        assert!(check_newer(3, 4).is_err());
+    }
+}
