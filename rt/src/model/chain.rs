@@ -4,7 +4,7 @@
 //! fixed-size nalgebra types only and never allocates.
 
 use nalgebra::{
-    Isometry3, Matrix6, Matrix6x7, Translation3, Unit, UnitQuaternion, Vector3, Vector6, SVector,
+    Isometry3, Matrix6, Matrix6x7, SVector, Translation3, Unit, UnitQuaternion, Vector3, Vector6,
 };
 use shm_schema::{JointLimit, Side};
 
@@ -99,9 +99,9 @@ impl ArmChain {
 
     /// Whether every joint of `q` is finite and within its limits (inclusive).
     pub fn within_limits(&self, q: &[f64; ARM_JOINTS]) -> bool {
-        q.iter()
-            .zip(&self.joints)
-            .all(|(value, joint)| *value >= joint.limit.lower_rad && *value <= joint.limit.upper_rad)
+        q.iter().zip(&self.joints).all(|(value, joint)| {
+            *value >= joint.limit.lower_rad && *value <= joint.limit.upper_rad
+        })
     }
 
     pub(crate) fn frames(&self, q: &[f64; ARM_JOINTS]) -> ArmFrames {
@@ -195,10 +195,15 @@ impl ArmChain {
     }
 
     /// `delta` shortened joint by joint so that `q + delta` stays within the limits.
-    pub(crate) fn clamped_delta(&self, q: &[f64; ARM_JOINTS], delta: &Vector7) -> [f64; ARM_JOINTS] {
+    pub(crate) fn clamped_delta(
+        &self,
+        q: &[f64; ARM_JOINTS],
+        delta: &Vector7,
+    ) -> [f64; ARM_JOINTS] {
         let mut clamped = [0.0; ARM_JOINTS];
         for (index, joint) in self.joints.iter().enumerate() {
-            let target = (q[index] + delta[index]).clamp(joint.limit.lower_rad, joint.limit.upper_rad);
+            let target =
+                (q[index] + delta[index]).clamp(joint.limit.lower_rad, joint.limit.upper_rad);
             clamped[index] = target - q[index];
         }
         if clamped.iter().all(|value| value.is_finite()) {
@@ -231,9 +236,12 @@ impl ArmChain {
             }
             let mut blocked_any = false;
             for (index, joint) in self.joints.iter().enumerate() {
-                let pushes_below = q[index] <= joint.limit.lower_rad + ON_LIMIT_RAD && delta[index] < 0.0;
-                let pushes_above = q[index] >= joint.limit.upper_rad - ON_LIMIT_RAD && delta[index] > 0.0;
-                if (pushes_below || pushes_above) && active.column(index).iter().any(|v| *v != 0.0) {
+                let pushes_below =
+                    q[index] <= joint.limit.lower_rad + ON_LIMIT_RAD && delta[index] < 0.0;
+                let pushes_above =
+                    q[index] >= joint.limit.upper_rad - ON_LIMIT_RAD && delta[index] > 0.0;
+                if (pushes_below || pushes_above) && active.column(index).iter().any(|v| *v != 0.0)
+                {
                     active.column_mut(index).fill(0.0);
                     blocked_any = true;
                 }
@@ -247,10 +255,15 @@ impl ArmChain {
 }
 
 /// `Jᵀ (J Jᵀ + λ² I)⁻¹ e`, solved with a 6×6 Cholesky factorisation on the stack.
-fn damped_least_squares(jacobian: &Matrix6x7<f64>, error: &Vector6<f64>, damping_sq: f64) -> Vector7 {
+fn damped_least_squares(
+    jacobian: &Matrix6x7<f64>,
+    error: &Vector6<f64>,
+    damping_sq: f64,
+) -> Vector7 {
     // Keeps J Jᵀ + λ² I positive definite even when the caller asks for no damping.
     const MIN_DAMPING_SQ: f64 = 1e-12;
-    let gram = jacobian * jacobian.transpose() + Matrix6::identity() * damping_sq.max(MIN_DAMPING_SQ);
+    let gram =
+        jacobian * jacobian.transpose() + Matrix6::identity() * damping_sq.max(MIN_DAMPING_SQ);
     match gram.cholesky() {
         Some(factor) => jacobian.transpose() * factor.solve(error),
         None => Vector7::zeros(),

@@ -124,7 +124,9 @@ pub enum ModelError {
         root: String,
     },
     /// A movable joint sits in an arm chain where only the seven arm joints may move.
-    #[error("joint {joint} ({found}) sits in the {chain} chain, where only its 7 arm joints may move")]
+    #[error(
+        "joint {joint} ({found}) sits in the {chain} chain, where only its 7 arm joints may move"
+    )]
     UnexpectedJointInChain {
         /// The joint.
         joint: String,

@@ -65,7 +65,11 @@ impl IkParams {
             if ok {
                 Ok(())
             } else {
-                Err(IkError::InvalidParams { name, value, reason })
+                Err(IkError::InvalidParams {
+                    name,
+                    value,
+                    reason,
+                })
             }
         };
         check(
@@ -220,7 +224,8 @@ impl ArmChain {
                 let position_error_m = position_error.norm();
                 let orientation_error_rad = orientation_error.norm();
                 let converged = position_error_m <= params.position_tolerance_m
-                    && (!solves_orientation || orientation_error_rad <= params.orientation_tolerance_rad);
+                    && (!solves_orientation
+                        || orientation_error_rad <= params.orientation_tolerance_rad);
                 if converged {
                     return Ok(IkSolution {
                         q,
@@ -262,8 +267,13 @@ impl ArmChain {
                     weighted_orientation.z,
                 );
                 let adaptive_damping_sq = damping_sq + 0.5 * cost;
-                let delta: Vector7 =
-                    self.limited_dls_delta(&q, &jacobian, &error, adaptive_damping_sq, params.max_step_rad);
+                let delta: Vector7 = self.limited_dls_delta(
+                    &q,
+                    &jacobian,
+                    &error,
+                    adaptive_damping_sq,
+                    params.max_step_rad,
+                );
                 let clamped = self.clamped_delta(&q, &delta);
                 for (value, step) in q.iter_mut().zip(clamped) {
                     *value += step;

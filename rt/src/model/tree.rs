@@ -55,7 +55,10 @@ pub(crate) struct KinematicTree {
 impl KinematicTree {
     /// Pose of every link in the root frame. Joints missing from `joint_positions` are at 0;
     /// mimic joints follow their master whatever the map says about them.
-    pub fn link_poses(&self, joint_positions: &HashMap<String, f64>) -> HashMap<String, Isometry3<f64>> {
+    pub fn link_poses(
+        &self,
+        joint_positions: &HashMap<String, f64>,
+    ) -> HashMap<String, Isometry3<f64>> {
         let mut poses = vec![Isometry3::identity(); self.link_names.len()];
         for joint in &self.joints {
             let value = match &joint.source {
@@ -67,10 +70,13 @@ impl KinematicTree {
                 } => multiplier * joint_positions.get(master).copied().unwrap_or(0.0) + offset,
             };
             let motion = match joint.motion {
-                Motion::Rotation(axis) => {
-                    Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, value))
+                Motion::Rotation(axis) => Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&axis, value),
+                ),
+                Motion::Translation(axis) => {
+                    Isometry3::translation(axis.x * value, axis.y * value, axis.z * value)
                 }
-                Motion::Translation(axis) => Isometry3::translation(axis.x * value, axis.y * value, axis.z * value),
                 Motion::None => Isometry3::identity(),
             };
             poses[joint.child_link] = poses[joint.parent_link] * joint.origin_in_parent * motion;
