@@ -1,6 +1,8 @@
 //! Kinematics of the robot model: our URDF against the vendor's, the Jacobian against finite
 //! differences, and the IK on random reachable targets and on bad input.
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -13,6 +15,42 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use shm_schema::{Side, DOF};
+
+/// Counts heap allocations per thread, so that tests running in parallel do not disturb each
+/// other's counts.
+struct CountingAllocator;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+// SAFETY: forwards every call to the system allocator unchanged; the counter is a thread-local
+// Cell that never allocates.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
+        // SAFETY: same contract as our caller's.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as our caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|count| count.set(count.get() + 1));
+        // SAFETY: same contract as our caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+fn allocations_on_this_thread() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 fn own_model() -> RobotModel {
     RobotModel::own().expect("the embedded model loads")
@@ -89,7 +127,7 @@ fn fk_matches_vendor_urdf_on_1000_random_configurations() {
             }
         }
     }
-    // Torso, 2 × 8 arm links, 2 × (palm sensor + 16 finger links + their pads) in the vendor file.
+    // At least the torso and both arms' 8 links; with our file, every link (hands and pads too).
     assert!(
         compared_links >= 17,
         "only {compared_links} links in common"
@@ -169,6 +207,7 @@ fn ik_reaches_100_random_reachable_palm_poses_within_1mm() {
         let mut total_seeds = 0;
         let mut worst_iterations = 0;
         let mut solve_time = std::time::Duration::ZERO;
+        let mut worst_solve_time = std::time::Duration::ZERO;
         for case in 0..100 {
             let q_target = random_arm_q(arm, &mut rng);
             let target = arm.palm_pose(&q_target);
@@ -177,6 +216,7 @@ fn ik_reaches_100_random_reachable_palm_poses_within_1mm() {
                 panic!("{side:?} case {case}: {error} (target q {q_target:?})")
             });
             solve_time += started.elapsed();
+            worst_solve_time = worst_solve_time.max(started.elapsed());
             let reached = arm.palm_pose(&solution.q);
             assert!(
                 arm.within_limits(&solution.q),
@@ -197,10 +237,11 @@ fn ik_reaches_100_random_reachable_palm_poses_within_1mm() {
         }
         println!(
             "{side:?}: 100/100 reached; mean {:.1} iterations (worst {worst_iterations}), mean {:.2} seeds, \
-             mean {:.1} µs per ik()",
+             mean {:.1} µs per ik() (worst {:.1} µs)",
             total_iterations as f64 / 100.0,
             total_seeds as f64 / 100.0,
-            solve_time.as_secs_f64() * 1e6 / 100.0
+            solve_time.as_secs_f64() * 1e6 / 100.0,
+            worst_solve_time.as_secs_f64() * 1e6
         );
     }
 }
@@ -284,7 +325,13 @@ fn ik_reports_the_residual_of_an_unreachable_target() {
     let model = own_model();
     let arm = model.arm(Side::Right);
     let far_away = Isometry3::translation(2.0, -0.3, 0.4);
-    match arm.ik(&far_away, &[0.0; ARM_JOINTS], &IkParams::default()) {
+    let started = Instant::now();
+    let result = arm.ik(&far_away, &[0.0; ARM_JOINTS], &IkParams::default());
+    println!(
+        "unreachable target: gave up after {:.0} µs",
+        started.elapsed().as_secs_f64() * 1e6
+    );
+    match result {
         Err(IkError::Unreachable {
             position_error_m,
             best_q,
@@ -444,6 +491,47 @@ fn palm_frame_is_the_documented_offset_on_both_hands() {
 }
 
 #[test]
+fn palm_frame_sits_on_the_palm_pad_with_the_thumb_in_front_on_both_hands() {
+    let model = own_model();
+    let poses = model.all_link_poses(&HashMap::new());
+    for side in Side::BOTH {
+        let prefix = side.prefix();
+        let palm = poses[&format!("{prefix}_base_link")] * palm_in_hand_base(side);
+        let in_palm =
+            |link: &str| palm.inverse_transform_point(&poses[link].translation.vector.into());
+        // The palm tactile pad lies in the palm plane, towards the fingers from the origin.
+        let pad = in_palm(&format!("{prefix}_palm_force_sensor"));
+        assert!(
+            pad.z.abs() < 1e-3 && pad.x > 0.0 && pad.x < 0.03,
+            "{side:?} pad at {pad:?}"
+        );
+        // The thumb base stands out on the normal's side; the finger bases are further along x.
+        let thumb = in_palm(&format!("{prefix}_thumb_1"));
+        assert!(thumb.z > 0.005, "{side:?} thumb at {thumb:?}");
+        for finger in ["index", "middle", "ring", "little"] {
+            let base = in_palm(&format!("{prefix}_{finger}_1"));
+            assert!(
+                base.x > 0.05 && base.z.abs() < 0.015,
+                "{side:?} {finger} at {base:?}"
+            );
+        }
+    }
+    // At the zero pose (upper arms down, forearms forward) both palms face the midline with the
+    // fingers forward and the thumbs up: the hands are mirror images.
+    let zero = [0.0; ARM_JOINTS];
+    let left = model.arm(Side::Left).palm_pose(&zero);
+    let right = model.arm(Side::Right).palm_pose(&zero);
+    for (palm, normal_y) in [(left, -1.0), (right, 1.0)] {
+        assert!((palm.rotation * Vector3::z() - Vector3::new(0.0, normal_y, 0.0)).norm() < 1e-6);
+        assert!((palm.rotation * Vector3::x() - Vector3::x()).norm() < 1e-6);
+    }
+    let thumb_up = |side: Side, palm: &Isometry3<f64>| {
+        poses[&format!("{}_thumb_1", side.prefix())].translation.z > palm.translation.z
+    };
+    assert!(thumb_up(Side::Left, &left) && thumb_up(Side::Right, &right));
+}
+
+#[test]
 fn palm_normals_face_each_other_in_a_hug_pose() {
     let model = own_model();
     // Arms forward and slightly out, elbows bent, the right arm the mirror image of the left
@@ -495,4 +583,44 @@ fn all_link_poses_honours_mimic_joints() {
             "{child} turned {turned} rad, expected {angle_rad}"
         );
     }
+}
+
+#[test]
+fn per_cycle_functions_do_not_allocate() {
+    let model = own_model();
+    let arm = model.arm(Side::Right);
+    let q = [-0.4, -0.3, 0.1, 1.0, 0.1, 0.1, 0.1];
+    let target = arm.palm_pose(&[-0.2, -0.5, 0.3, 0.8, -0.4, 0.3, -0.6]);
+    let unreachable = Isometry3::translation(2.0, 0.0, 0.0);
+    let twist = Vector6::new(0.001, 0.0, -0.001, 0.0, 0.01, 0.0);
+    let params = IkParams::default();
+    let before = allocations_on_this_thread();
+    let mut checksum = 0.0;
+    for _ in 0..10 {
+        checksum += arm.palm_pose(&q).translation.x;
+        checksum += arm.palm_normal(&q).x;
+        checksum += arm.link_poses(&q)[7].translation.y;
+        checksum += arm.jacobian(&q)[(0, 0)];
+        checksum += arm.dls_step(&q, &twist, 0.02)[0];
+        checksum += arm
+            .ik(&target, &q, &params)
+            .map_or(0.0, |solution| solution.q[0]);
+        checksum += match arm.ik(&unreachable, &q, &params) {
+            Err(IkError::Unreachable {
+                position_error_m, ..
+            }) => position_error_m,
+            _ => 0.0,
+        };
+    }
+    let allocations = allocations_on_this_thread() - before;
+    let counter_works = std::hint::black_box(vec![checksum]);
+    assert!(
+        allocations_on_this_thread() > before + allocations,
+        "{counter_works:?}"
+    );
+    assert!(checksum.is_finite());
+    assert_eq!(
+        allocations, 0,
+        "per-cycle functions allocated {allocations} times"
+    );
 }

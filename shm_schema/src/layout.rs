@@ -149,7 +149,8 @@ pub const JOINT_NAMES: [&str; DOF] = [
 
 /// Joint limits of the 26-vector, from the vendor URDF (arm lower/upper/effort/velocity; hand
 /// lower/upper), with the hand speed of [`HAND_VELOCITY_RAD_S`]. The robot model checks at load
-/// time that the URDF it reads agrees with this table.
+/// time that the URDF it reads agrees with this table. (The vendor writes 3.14, not π.)
+#[allow(clippy::approx_constant)]
 pub const JOINT_LIMITS: [JointLimit; DOF] = [
     lim(-3.14, 1.57, 40.0, 9.0),
     lim(-0.38, 3.40, 40.0, 9.0),

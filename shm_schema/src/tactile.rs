@@ -81,6 +81,7 @@ impl PadSpec {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 const fn pad(
     name: &'static str,
     digit: Digit,

@@ -4,12 +4,15 @@
 //! fixed-size nalgebra types only and never allocates.
 
 use nalgebra::{
-    Isometry3, Matrix6, Matrix6x7, SVector, Translation3, Unit, UnitQuaternion, Vector3, Vector6,
+    Isometry3, Matrix6, SMatrix, SVector, Translation3, Unit, UnitQuaternion, Vector3, Vector6,
 };
 use shm_schema::{JointLimit, Side};
 
 /// Joints in one arm.
 pub const ARM_JOINTS: usize = 7;
+
+/// Palm Jacobian of one arm: 6 twist rows by 7 joints (nalgebra has no alias for 6×7).
+pub type Matrix6x7<T> = SMatrix<T, 6, ARM_JOINTS>;
 
 /// A 7-vector of joint values (rad) or joint deltas.
 pub(crate) type Vector7 = SVector<f64, ARM_JOINTS>;

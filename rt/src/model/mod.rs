@@ -11,13 +11,14 @@ mod error;
 mod ik;
 mod tree;
 
+use std::borrow::Cow;
 use std::collections::{HashMap, VecDeque};
 use std::path::Path;
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 use shm_schema::{JointLimit, Side, DOF, HAND_VELOCITY_RAD_S, JOINT_LIMITS, JOINT_NAMES};
 
-pub use chain::{ArmChain, ChainJoint, ARM_JOINTS};
+pub use chain::{ArmChain, ChainJoint, Matrix6x7, ARM_JOINTS};
 pub use error::{IkError, ModelError};
 pub use ik::{IkParams, IkSolution};
 
@@ -109,7 +110,8 @@ impl RobotModel {
     }
 
     fn parse(text: &str, origin: &str) -> Result<Self, ModelError> {
-        let urdf = urdf_rs::read_from_string(text).map_err(|source| ModelError::Parse {
+        let text = name_anonymous_materials(text);
+        let urdf = urdf_rs::read_from_string(&text).map_err(|source| ModelError::Parse {
             origin: origin.to_owned(),
             source,
         })?;
@@ -181,6 +183,18 @@ impl RobotModel {
             .zip(q26)
             .map(|(name, value)| ((*name).to_owned(), *value))
             .collect()
+    }
+}
+
+/// `<material>` without a name, as in 29 visuals of Unitree's `h1_2_with_FTP_hand.urdf`, is
+/// valid URDF inside a `<visual>` but urdf-rs rejects it ("missing field `name`"); give it an
+/// empty one.
+fn name_anonymous_materials(text: &str) -> Cow<'_, str> {
+    const ANONYMOUS: &str = "<material>";
+    if text.contains(ANONYMOUS) {
+        Cow::Owned(text.replace(ANONYMOUS, "<material name=\"\">"))
+    } else {
+        Cow::Borrowed(text)
     }
 }
 

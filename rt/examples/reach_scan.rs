@@ -1,0 +1,32 @@
+//! Scans box centroids for which the analytic hug is reachable (a tool for choosing scenes).
+use bdg_rt::grasp::{analytic_grasp, HugTarget};
+use bdg_rt::model::RobotModel;
+use nalgebra::Vector3;
+
+fn main() -> anyhow::Result<()> {
+    let model = RobotModel::own()?;
+    let half_width_m: f64 = std::env::args()
+        .nth(1)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(0.2);
+    for zi in 0..9 {
+        let z = -0.2 + 0.05 * zi as f64;
+        let mut row = format!("z={z:+.2}: ");
+        for xi in 0..8 {
+            let x = 0.2 + 0.05 * xi as f64;
+            let target = HugTarget {
+                centroid_in_torso: Vector3::new(x, 0.0, z),
+                half_width_m,
+                clearance_m: 0.0,
+            };
+            row.push(if analytic_grasp(&model, &target).is_ok() {
+                '#'
+            } else {
+                '.'
+            });
+        }
+        println!("{row}   (x from 0.20 to 0.55)");
+    }
+    Ok(())
+}

@@ -1,0 +1,270 @@
+//! Executor parameters: the paper's figures named once, with units in the names.
+
+use serde::Deserialize;
+
+/// Which stages run. Switching one off is how the ablations are run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StageSwitches {
+    /// q0 → q1 → q2 waypoints; off = straight from q0 to q* ("no motion planning").
+    pub approach: bool,
+    /// Fingers to the goal's preshape after the insertion.
+    pub hand_preshape: bool,
+    /// Palms toward their midpoint until blocked.
+    pub squeeze: bool,
+    /// Each finger closes until force or touch.
+    pub finger_close: bool,
+    /// Palms up after the grasp.
+    pub lift: bool,
+    /// Keep still after the lift.
+    pub hold: bool,
+}
+
+impl Default for StageSwitches {
+    fn default() -> Self {
+        StageSwitches {
+            approach: true,
+            hand_preshape: true,
+            squeeze: true,
+            finger_close: true,
+            lift: true,
+            hold: true,
+        }
+    }
+}
+
+/// Everything the executor's behaviour depends on.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExecutorConfig {
+    /// Control period, s (50 Hz).
+    pub period_s: f64,
+    /// Palm speed of the approach segments, m/s.
+    pub palm_speed_fast_mps: f64,
+    /// Palm speed of the insertion q2 → q*, m/s.
+    pub palm_speed_slow_mps: f64,
+    /// Shortest duration of any interpolated segment, s.
+    pub min_segment_s: f64,
+    /// Fraction of each joint's velocity limit a planned segment may use.
+    pub planning_velocity_fraction: f64,
+    /// q2: q* backed off along each palm normal by this, m.
+    pub pregrasp_backoff_m: f64,
+    /// q1: the q2 palms raised by this, m ...
+    pub lateral_raise_m: f64,
+    /// ... and moved further out along the palm normals by this, m.
+    pub lateral_out_m: f64,
+    /// Duration of the hand preshape, s (fingers also obey their speed limit).
+    pub preshape_s: f64,
+    /// Palm speed toward the midpoint during the squeeze, m/s.
+    pub squeeze_speed_mps: f64,
+    /// A palm counts as not moving when its measured motion in one cycle is below this, m.
+    pub squeeze_still_motion_m: f64,
+    /// ... for this many consecutive cycles ...
+    pub squeeze_still_cycles: u32,
+    /// ... while its command is at least this far ahead of it along the squeeze, m (so that a
+    /// palm still starting to move is not taken as blocked, and the servo presses).
+    pub squeeze_min_gap_m: f64,
+    /// The squeeze gives up (fault) when a palm's command travelled this far unblocked, m.
+    pub squeeze_max_travel_m: f64,
+    /// Finger closing speed, rad/s (Δθ per cycle = this × period).
+    pub finger_speed_rad_s: f64,
+    /// A finger stops when its actuator force exceeds this, N.
+    pub contact_force_n: f64,
+    /// ... or when a taxel on it exceeds this (δ), raw units.
+    pub tactile_threshold_raw: u16,
+    /// A finger that reached its closed limit counts as done when measured within this, rad.
+    pub finger_closed_tolerance_rad: f64,
+    /// The finger stage faults when it lasts longer than this, s.
+    pub finger_timeout_s: f64,
+    /// Palms rise by this in the lift, m.
+    pub lift_height_m: f64,
+    /// Palm speed of the lift, m/s.
+    pub lift_speed_mps: f64,
+    /// Duration of the hold, s.
+    pub hold_s: f64,
+    /// Any finger force above this faults the executor, N.
+    pub force_ceiling_n: f64,
+    /// Robot state whose seq has not advanced for this many cycles is stale (fault).
+    pub stale_cycles: u32,
+    /// Measured joints may exceed their limits by this before the executor faults, rad.
+    pub measured_limit_tolerance_rad: f64,
+    /// Per-cycle step bound of every command = this fraction × velocity limit × period.
+    pub step_bound_fraction: f64,
+    /// Damping of the differential IK in squeeze and lift (m, rad).
+    pub differential_ik_damping: f64,
+    /// Any stage other than Done/Idle/Fault faults after this long, s.
+    pub stage_timeout_s: f64,
+    /// Which stages run.
+    pub stages: StageSwitches,
+}
+
+impl Default for ExecutorConfig {
+    fn default() -> Self {
+        ExecutorConfig {
+            period_s: 0.02,
+            palm_speed_fast_mps: 0.5,
+            palm_speed_slow_mps: 0.15,
+            min_segment_s: 0.4,
+            planning_velocity_fraction: 0.25,
+            pregrasp_backoff_m: 0.08,
+            lateral_raise_m: 0.10,
+            lateral_out_m: 0.06,
+            preshape_s: 0.5,
+            squeeze_speed_mps: 0.05,
+            squeeze_still_motion_m: 0.0005,
+            squeeze_still_cycles: 5,
+            squeeze_min_gap_m: 0.02,
+            squeeze_max_travel_m: 0.15,
+            finger_speed_rad_s: 1.57,
+            contact_force_n: 2.9,
+            tactile_threshold_raw: 300,
+            finger_closed_tolerance_rad: 0.15,
+            finger_timeout_s: 3.0,
+            lift_height_m: 0.08,
+            lift_speed_mps: 0.05,
+            hold_s: 2.0,
+            force_ceiling_n: 25.0,
+            stale_cycles: 2,
+            measured_limit_tolerance_rad: 0.1,
+            step_bound_fraction: 0.5,
+            differential_ik_damping: 0.02,
+            stage_timeout_s: 20.0,
+            stages: StageSwitches::default(),
+        }
+    }
+}
+
+/// A configuration value that makes no sense.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("executor config {name} = {value} is invalid: must be {expected}")]
+pub struct ConfigError {
+    /// The field.
+    pub name: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// What it must be.
+    pub expected: &'static str,
+}
+
+impl ExecutorConfig {
+    /// Every number finite and in its range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive: [(&'static str, f64); 17] = [
+            ("period_s", self.period_s),
+            ("palm_speed_fast_mps", self.palm_speed_fast_mps),
+            ("palm_speed_slow_mps", self.palm_speed_slow_mps),
+            ("min_segment_s", self.min_segment_s),
+            (
+                "planning_velocity_fraction",
+                self.planning_velocity_fraction,
+            ),
+            ("preshape_s", self.preshape_s),
+            ("squeeze_speed_mps", self.squeeze_speed_mps),
+            ("squeeze_still_motion_m", self.squeeze_still_motion_m),
+            ("squeeze_max_travel_m", self.squeeze_max_travel_m),
+            ("finger_speed_rad_s", self.finger_speed_rad_s),
+            ("contact_force_n", self.contact_force_n),
+            ("finger_timeout_s", self.finger_timeout_s),
+            ("lift_speed_mps", self.lift_speed_mps),
+            ("force_ceiling_n", self.force_ceiling_n),
+            ("step_bound_fraction", self.step_bound_fraction),
+            ("differential_ik_damping", self.differential_ik_damping),
+            ("stage_timeout_s", self.stage_timeout_s),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ConfigError {
+                    name,
+                    value,
+                    expected: "finite and > 0",
+                });
+            }
+        }
+        let non_negative: [(&'static str, f64); 7] = [
+            ("pregrasp_backoff_m", self.pregrasp_backoff_m),
+            ("lateral_raise_m", self.lateral_raise_m),
+            ("lateral_out_m", self.lateral_out_m),
+            ("squeeze_min_gap_m", self.squeeze_min_gap_m),
+            (
+                "finger_closed_tolerance_rad",
+                self.finger_closed_tolerance_rad,
+            ),
+            ("lift_height_m", self.lift_height_m),
+            ("hold_s", self.hold_s),
+        ];
+        for (name, value) in non_negative {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ConfigError {
+                    name,
+                    value,
+                    expected: "finite and >= 0",
+                });
+            }
+        }
+        if !(self.measured_limit_tolerance_rad.is_finite()
+            && self.measured_limit_tolerance_rad >= 0.0)
+        {
+            return Err(ConfigError {
+                name: "measured_limit_tolerance_rad",
+                value: self.measured_limit_tolerance_rad,
+                expected: "finite and >= 0",
+            });
+        }
+        if self.step_bound_fraction > 1.0 || self.planning_velocity_fraction > 1.0 {
+            return Err(ConfigError {
+                name: "step_bound_fraction / planning_velocity_fraction",
+                value: self
+                    .step_bound_fraction
+                    .max(self.planning_velocity_fraction),
+                expected: "at most 1 (a fraction of the joint velocity limit)",
+            });
+        }
+        if self.planning_velocity_fraction > self.step_bound_fraction {
+            return Err(ConfigError {
+                name: "planning_velocity_fraction",
+                value: self.planning_velocity_fraction,
+                expected: "at most step_bound_fraction, or planned motion would be clipped",
+            });
+        }
+        if self.stale_cycles == 0 || self.squeeze_still_cycles == 0 {
+            return Err(ConfigError {
+                name: "stale_cycles / squeeze_still_cycles",
+                value: f64::from(self.stale_cycles.min(self.squeeze_still_cycles)),
+                expected: "at least 1",
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_figures_and_valid() {
+        let config = ExecutorConfig::default();
+        assert_eq!(config.palm_speed_fast_mps, 0.5);
+        assert_eq!(config.palm_speed_slow_mps, 0.15);
+        assert_eq!(config.finger_speed_rad_s, 1.57);
+        assert_eq!(config.contact_force_n, 2.9);
+        assert_eq!(config.hold_s, 2.0);
+        assert!(config.lift_height_m >= 0.05);
+        assert_eq!(config.validate(), Ok(()));
+    }
+
+    #[test]
+    fn nan_or_negative_values_are_rejected_by_name() {
+        let config = ExecutorConfig {
+            squeeze_speed_mps: f64::NAN,
+            ..ExecutorConfig::default()
+        };
+        let error = config.validate().expect_err("NaN speed");
+        assert_eq!(error.name, "squeeze_speed_mps");
+        let config = ExecutorConfig {
+            hold_s: -1.0,
+            ..ExecutorConfig::default()
+        };
+        assert_eq!(config.validate().expect_err("negative").name, "hold_s");
+    }
+}

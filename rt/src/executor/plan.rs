@@ -1,0 +1,184 @@
+//! Waypoints of the approach and the timing of each interpolated segment.
+//!
+//! q0 (where the arms are) → q1 (the pre-grasp palms raised and moved out, clear of the table)
+//! → q2 (q* with each palm backed off along its normal) → q* (the goal). Segments are linear in
+//! joint space; each lasts long enough that neither palm's straight-line displacement exceeds
+//! the stage's palm speed and no joint exceeds its share of the velocity limit.
+
+use nalgebra::{Isometry3, Translation3, Vector3};
+use shm_schema::{JointLimit, Reason, ReasonCode, Side, DOF};
+
+use super::config::ExecutorConfig;
+use crate::model::{arm_q, ArmChain, IkError, IkParams, ARM_JOINTS};
+
+/// A linear joint-space segment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// Start, rad.
+    pub from_rad: [f64; DOF],
+    /// End, rad.
+    pub to_rad: [f64; DOF],
+    /// Duration, s.
+    pub duration_s: f64,
+}
+
+impl Segment {
+    /// Position `elapsed_s` into the segment (held at the end afterwards).
+    pub fn at(&self, elapsed_s: f64) -> [f64; DOF] {
+        let fraction = if self.duration_s > 0.0 {
+            (elapsed_s / self.duration_s).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let mut q = [0.0; DOF];
+        for (index, value) in q.iter_mut().enumerate() {
+            *value = self.from_rad[index] + fraction * (self.to_rad[index] - self.from_rad[index]);
+        }
+        q
+    }
+
+    /// Whether `elapsed_s` has reached the end.
+    pub fn finished(&self, elapsed_s: f64) -> bool {
+        elapsed_s >= self.duration_s
+    }
+}
+
+/// The approach and insertion, as up to three segments.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GraspPlan {
+    /// q0 → q1 → q2, fast; empty when the approach stage is off.
+    pub approach: [Segment; 2],
+    /// Number of approach segments in use (0 or 2).
+    pub approach_segments: usize,
+    /// q2 → q* (or q0 → q* without approach), slow.
+    pub insert: Segment,
+    /// The goal q*, hands at the goal preshape.
+    pub goal_rad: [f64; DOF],
+}
+
+/// Duration of a segment from `from` to `to` for the given palm speed.
+pub fn segment_duration(
+    arms: &[ArmChain; 2],
+    limits: &[JointLimit; DOF],
+    from_rad: &[f64; DOF],
+    to_rad: &[f64; DOF],
+    palm_speed_mps: f64,
+    config: &ExecutorConfig,
+) -> f64 {
+    let mut duration = config.min_segment_s;
+    for arm in arms {
+        let side = arm.side();
+        let start = arm.palm_pose(&arm_q(side, from_rad)).translation.vector;
+        let end = arm.palm_pose(&arm_q(side, to_rad)).translation.vector;
+        duration = duration.max((end - start).norm() / palm_speed_mps);
+    }
+    for index in 0..DOF {
+        let speed = limits[index].velocity_rad_s * config.planning_velocity_fraction;
+        duration = duration.max((to_rad[index] - from_rad[index]).abs() / speed);
+    }
+    duration
+}
+
+/// `pose` moved by `offset` (torso frame), orientation kept.
+fn shifted(pose: &Isometry3<f64>, offset: &Vector3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + offset),
+        pose.rotation,
+    )
+}
+
+fn solve(
+    arm: &ArmChain,
+    target: &Isometry3<f64>,
+    seed: &[f64; ARM_JOINTS],
+    cycle: u64,
+) -> Result<[f64; ARM_JOINTS], Reason> {
+    let params = IkParams {
+        position_tolerance_m: 1e-3,
+        orientation_tolerance_rad: 1e-2,
+        ..IkParams::default()
+    };
+    match arm.ik(target, seed, &params) {
+        Ok(solution) => Ok(solution.q),
+        Err(error) => Err(Reason::new(
+            ReasonCode::PlanningFailed,
+            arm.side().arm().start as u32,
+            match error {
+                IkError::Unreachable {
+                    position_error_m, ..
+                } => position_error_m,
+                _ => f64::NAN,
+            },
+            params.position_tolerance_m,
+            cycle,
+        )),
+    }
+}
+
+/// Plan the approach from `start` to the validated `goal`.
+pub fn plan_grasp(
+    arms: &[ArmChain; 2],
+    limits: &[JointLimit; DOF],
+    config: &ExecutorConfig,
+    start_rad: &[f64; DOF],
+    goal_rad: &[f64; DOF],
+    cycle: u64,
+) -> Result<GraspPlan, Reason> {
+    // During the approach the fingers stay open and the thumbs already turn to the goal.
+    let mut open_hands = *goal_rad;
+    for side in Side::BOTH {
+        let hand = side.hand();
+        for index in hand.start..hand.start + 5 {
+            open_hands[index] = 0.0;
+        }
+    }
+    let mut q2 = open_hands;
+    let mut q1 = open_hands;
+    if config.stages.approach {
+        for arm in arms {
+            let side = arm.side();
+            let goal_arm = arm_q(side, goal_rad);
+            let palm = arm.palm_pose(&goal_arm);
+            let normal = palm.rotation * Vector3::z();
+            let pregrasp = shifted(&palm, &(-config.pregrasp_backoff_m * normal));
+            let q2_arm = solve(arm, &pregrasp, &goal_arm, cycle)?;
+            let raised = shifted(
+                &pregrasp,
+                &(config.lateral_raise_m * Vector3::z() - config.lateral_out_m * normal),
+            );
+            let q1_arm = solve(arm, &raised, &q2_arm, cycle)?;
+            q2[side.arm()].copy_from_slice(&q2_arm);
+            q1[side.arm()].copy_from_slice(&q1_arm);
+        }
+    }
+    let fast = config.palm_speed_fast_mps;
+    let slow = config.palm_speed_slow_mps;
+    let approach = [
+        Segment {
+            from_rad: *start_rad,
+            to_rad: q1,
+            duration_s: segment_duration(arms, limits, start_rad, &q1, fast, config),
+        },
+        Segment {
+            from_rad: q1,
+            to_rad: q2,
+            duration_s: segment_duration(arms, limits, &q1, &q2, fast, config),
+        },
+    ];
+    let insert_from = if config.stages.approach {
+        q2
+    } else {
+        *start_rad
+    };
+    let insert = Segment {
+        from_rad: insert_from,
+        to_rad: open_hands,
+        duration_s: segment_duration(arms, limits, &insert_from, &open_hands, slow, config),
+    };
+    Ok(GraspPlan {
+        approach,
+        approach_segments: if config.stages.approach { 2 } else { 0 },
+        insert,
+        goal_rad: *goal_rad,
+    })
+}

@@ -1,0 +1,521 @@
+//! Behaviour of the executor state machine against a simple kinematic stand-in for the robot
+//! (the physics runs in the simulator's own tests and in the workspace integration tests).
+
+use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation, StageSwitches};
+use bdg_rt::grasp::{analytic_grasp, palm_on_face, HugTarget};
+use bdg_rt::model::{arm_q, RobotModel};
+use nalgebra::Vector3;
+use proptest::prelude::*;
+use shm_schema::{
+    grasp_flags, CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, JointState,
+    OperatorCommand, OperatorCommandKind, ReasonCode, Side, Zeroable, DOF, JOINT_LIMITS,
+};
+
+/// Kinematic robot: joints move toward the command at a fixed rate; an arm whose commanded
+/// palm would enter the slab |y| < wall_half_width_m stays where it is (the object blocks it);
+/// a finger past `contact_angle_rad` feels a force growing with the overshoot.
+struct FakeRobot {
+    model: RobotModel,
+    position_rad: [f64; DOF],
+    seq: u64,
+    wall_half_width_m: Option<f64>,
+    contact_angle_rad: f64,
+    stuck_finger: Option<usize>,
+}
+
+impl FakeRobot {
+    fn new(model: &RobotModel) -> Self {
+        FakeRobot {
+            model: model.clone(),
+            position_rad: [0.0; DOF],
+            seq: 0,
+            wall_half_width_m: None,
+            contact_angle_rad: 0.6,
+            stuck_finger: None,
+        }
+    }
+
+    fn follow(&mut self, command: &CommandOut) {
+        if !command.valid {
+            return;
+        }
+        for side in Side::BOTH {
+            let arm = self.model.arm(side);
+            let palm = arm.palm_pose(&arm_q(side, &command.position_rad));
+            let blocked = self
+                .wall_half_width_m
+                .is_some_and(|half_width| palm.translation.vector.y.abs() < half_width);
+            if !blocked {
+                for index in side.arm() {
+                    self.position_rad[index] = command.position_rad[index];
+                }
+            }
+            for index in side.hand() {
+                if Some(index) != self.stuck_finger {
+                    self.position_rad[index] = command.position_rad[index];
+                }
+            }
+        }
+    }
+
+    fn state(&mut self) -> (JointState, HandSense) {
+        self.seq += 1;
+        let mut state = JointState::zeroed();
+        state.header.seq = self.seq;
+        state.position_rad = self.position_rad;
+        let mut sense = HandSense::zeroed();
+        sense.header.seq = self.seq;
+        for side in Side::BOTH {
+            for actuator in 0..5 {
+                let angle = self.position_rad[side.hand().start + actuator];
+                sense.force_n[side.index()][actuator] =
+                    (20.0 * (angle - self.contact_angle_rad)).max(0.0);
+            }
+        }
+        (state, sense)
+    }
+}
+
+fn hug_target() -> HugTarget {
+    HugTarget {
+        centroid_in_torso: Vector3::new(0.45, 0.0, 0.15),
+        half_width_m: 0.2,
+        clearance_m: 0.01,
+    }
+}
+
+fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
+    let mut set = GraspSet::zeroed();
+    set.header.seq = seq;
+    set.count = 1;
+    set.candidates[0].joints_rad = *goal;
+    set.candidates[0].flags = grasp_flags::VALID;
+    set.candidates[0].score = 1.0;
+    set
+}
+
+struct Rig {
+    executor: Executor,
+    robot: FakeRobot,
+    last: Option<CommandOut>,
+    visited: Vec<ExecutorState>,
+}
+
+impl Rig {
+    fn new(config: ExecutorConfig) -> Self {
+        let model = RobotModel::own().expect("own model");
+        Rig {
+            executor: Executor::new(&model, config).expect("valid config"),
+            robot: FakeRobot::new(&model),
+            last: None,
+            visited: Vec::new(),
+        }
+    }
+
+    /// One cycle with fresh robot state and optional goal / operator command.
+    fn cycle(
+        &mut self,
+        grasp: Option<&GraspSet>,
+        operator: Option<&OperatorCommand>,
+    ) -> CommandOut {
+        let (state, sense) = self.robot.state();
+        self.cycle_with(&state, &sense, grasp, operator)
+    }
+
+    fn cycle_with(
+        &mut self,
+        state: &JointState,
+        sense: &HandSense,
+        grasp: Option<&GraspSet>,
+        operator: Option<&OperatorCommand>,
+    ) -> CommandOut {
+        let out = self.executor.step(&Observation {
+            joint_state: Some(state),
+            hand_sense: Some(sense),
+            grasp_set: grasp,
+            operator,
+        });
+        if let Some(previous) = self.last {
+            assert!(
+                self.executor
+                    .envelope()
+                    .admits(&previous.position_rad, &out.position_rad),
+                "command left the safety envelope in {:?}",
+                out.state
+            );
+        }
+        if out.valid {
+            self.last = Some(out);
+        }
+        if self.visited.last() != Some(&out.state) {
+            self.visited.push(out.state);
+        }
+        self.robot.follow(&out);
+        out
+    }
+
+    fn run_until(&mut self, state: ExecutorState, max_cycles: usize) -> bool {
+        for _ in 0..max_cycles {
+            if self.cycle(None, None).state == state {
+                return true;
+            }
+        }
+        false
+    }
+
+    fn status(&self) -> ExecutorStatus {
+        let mut status = ExecutorStatus::zeroed();
+        self.executor.fill_status(&mut status);
+        status
+    }
+}
+
+fn goal() -> [f64; DOF] {
+    let model = RobotModel::own().expect("own model");
+    analytic_grasp(&model, &hug_target()).expect("the hug is reachable")
+}
+
+#[test]
+fn nothing_is_commanded_before_the_first_robot_state() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    let out = rig.executor.step(&Observation::default());
+    assert!(!out.valid);
+    assert!(rig.cycle(None, None).valid);
+}
+
+#[test]
+fn full_grasp_visits_every_stage_in_order_and_ends_done() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.robot.wall_half_width_m = Some(0.2);
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(
+        rig.run_until(ExecutorState::Done, 3000),
+        "stuck in {:?}: {}",
+        rig.executor.state(),
+        rig.executor.fault()
+    );
+    assert_eq!(
+        rig.visited,
+        vec![
+            ExecutorState::Idle,
+            ExecutorState::Approach,
+            ExecutorState::Insert,
+            ExecutorState::HandPreshape,
+            ExecutorState::Squeeze,
+            ExecutorState::FingerClose,
+            ExecutorState::Lift,
+            ExecutorState::Hold,
+            ExecutorState::Done,
+        ]
+    );
+    let status = rig.status();
+    assert_eq!(status.goal_seq, 1);
+    assert_eq!(status.fault.code(), ReasonCode::None);
+    // The squeeze left both palms pressing into the wall and the lift raised them.
+    let command = rig.executor.command_rad();
+    let model = RobotModel::own().expect("own model");
+    for side in Side::BOTH {
+        let palm = model
+            .arm(side)
+            .palm_pose(&arm_q(side, command))
+            .translation
+            .vector;
+        assert!(palm.y.abs() < 0.2 - 0.015, "{side:?} palm y {}", palm.y);
+        assert!(
+            palm.z > hug_target().centroid_in_torso.z + 0.05,
+            "{side:?} palm z {}",
+            palm.z
+        );
+    }
+    // Every finger stopped at contact, not at its limit; the thumb bend (range 0.5864 rad)
+    // never reaches the fake contact angle and closes fully.
+    for side in Side::BOTH {
+        for actuator in 0..4 {
+            let angle = command[side.hand().start + actuator];
+            assert!(angle > 0.6 && angle < 0.8, "finger {actuator} at {angle}");
+        }
+        let thumb = side.hand().start + 4;
+        assert!((command[thumb] - JOINT_LIMITS[thumb].upper_rad).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn stale_state_faults_within_two_cycles() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    let (state, sense) = rig.robot.state();
+    rig.cycle_with(&state, &sense, None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    for _ in 0..10 {
+        rig.cycle(None, None);
+    }
+    assert_eq!(rig.executor.state(), ExecutorState::Approach);
+    let (frozen_state, frozen_sense) = rig.robot.state();
+    rig.cycle_with(&frozen_state, &frozen_sense, None, None);
+    let held = *rig.executor.command_rad();
+    let first = rig.cycle_with(&frozen_state, &frozen_sense, None, None);
+    let second = rig.cycle_with(&frozen_state, &frozen_sense, None, None);
+    assert_ne!(
+        first.state,
+        ExecutorState::Fault,
+        "one missed frame is tolerated"
+    );
+    assert_eq!(second.state, ExecutorState::Fault);
+    assert_eq!(second.mode, CommandMode::Hold);
+    assert_eq!(rig.executor.fault().code(), ReasonCode::StaleRobotState);
+    // Held at the last safe command: no jump, and nothing new accepted while faulted.
+    let held_after = rig.cycle_with(
+        &frozen_state,
+        &frozen_sense,
+        Some(&grasp_set(&goal(), 2)),
+        None,
+    );
+    assert_eq!(held_after.position_rad, second.position_rad);
+    for index in 0..DOF {
+        let step = (second.position_rad[index] - held[index]).abs();
+        assert!(step <= rig.executor.envelope().max_step_rad()[index] * 2.0 + 1e-12);
+    }
+    // A re-arm with fresh state returns to Idle.
+    let rearm = OperatorCommand {
+        header: Default::default(),
+        command: OperatorCommandKind::Rearm as u32,
+        reserved: 0,
+    };
+    assert_eq!(rig.cycle(None, Some(&rearm)).state, ExecutorState::Idle);
+}
+
+#[test]
+fn rearm_without_fresh_state_is_refused() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    let (state, sense) = rig.robot.state();
+    for _ in 0..3 {
+        rig.cycle_with(&state, &sense, None, None);
+    }
+    assert_eq!(rig.executor.state(), ExecutorState::Fault);
+    let rearm = OperatorCommand {
+        header: Default::default(),
+        command: OperatorCommandKind::Rearm as u32,
+        reserved: 0,
+    };
+    assert_eq!(
+        rig.cycle_with(&state, &sense, None, Some(&rearm)).state,
+        ExecutorState::Fault
+    );
+}
+
+#[test]
+fn nan_goal_is_rejected_with_a_reason_and_changes_nothing() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    let before = rig.cycle(None, None);
+    let mut bad = goal();
+    bad[4] = f64::NAN;
+    let out = rig.cycle(Some(&grasp_set(&bad, 7)), None);
+    assert_eq!(out.state, ExecutorState::Idle);
+    assert_eq!(out.position_rad, before.position_rad);
+    let status = rig.status();
+    assert_eq!(status.rejected_goals, 1);
+    assert_eq!(status.last_rejection.code(), ReasonCode::NonFinite);
+    assert_eq!(status.last_rejection.joint, 4);
+    assert_eq!(status.goal_seq, 0);
+}
+
+#[test]
+fn out_of_range_goal_is_rejected_naming_joint_value_and_limit() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    let mut bad = goal();
+    bad[10] = 3.4;
+    rig.cycle(Some(&grasp_set(&bad, 3)), None);
+    let status = rig.status();
+    assert_eq!(rig.executor.state(), ExecutorState::Idle);
+    assert_eq!(
+        status.last_rejection.to_string(),
+        format!(
+            "goal joint right_elbow_joint = 3.400 rad is above its limit 3.180 rad (cycle {})",
+            status.last_rejection.cycle
+        )
+    );
+}
+
+#[test]
+fn unreachable_goal_pose_is_rejected_as_unplannable() {
+    let mut rig = Rig::new(ExecutorConfig {
+        pregrasp_backoff_m: 2.0,
+        ..ExecutorConfig::default()
+    });
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert_eq!(rig.executor.state(), ExecutorState::Idle);
+    assert_eq!(
+        rig.status().last_rejection.code(),
+        ReasonCode::PlanningFailed
+    );
+}
+
+#[test]
+fn nan_in_robot_state_is_rejected_and_counted_without_disturbing_the_loop() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    let (mut state, sense) = rig.robot.state();
+    state.velocity_rad_s[3] = f64::NAN;
+    let out = rig.cycle_with(&state, &sense, None, None);
+    assert_eq!(out.state, ExecutorState::Idle);
+    assert_eq!(rig.status().rejected_robot_messages, 1);
+    assert_eq!(rig.status().last_rejection.code(), ReasonCode::NonFinite);
+    assert_eq!(rig.cycle(None, None).state, ExecutorState::Idle);
+}
+
+#[test]
+fn measured_joint_far_outside_its_limits_faults() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    let (mut state, sense) = rig.robot.state();
+    state.position_rad[3] = JOINT_LIMITS[3].upper_rad + 0.5;
+    let out = rig.cycle_with(&state, &sense, None, None);
+    assert_eq!(out.state, ExecutorState::Fault);
+    assert_eq!(rig.executor.fault().code(), ReasonCode::MeasuredOutOfLimits);
+}
+
+#[test]
+fn disabled_refinement_skips_squeeze_and_finger_close() {
+    let mut rig = Rig::new(ExecutorConfig {
+        stages: StageSwitches {
+            squeeze: false,
+            finger_close: false,
+            ..StageSwitches::default()
+        },
+        ..ExecutorConfig::default()
+    });
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(rig.run_until(ExecutorState::Done, 3000));
+    assert!(!rig.visited.contains(&ExecutorState::Squeeze));
+    assert!(!rig.visited.contains(&ExecutorState::FingerClose));
+    assert!(rig.visited.contains(&ExecutorState::Lift));
+}
+
+#[test]
+fn squeeze_that_meets_nothing_faults_after_its_travel_limit() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(rig.run_until(ExecutorState::Fault, 3000));
+    assert!(rig.visited.contains(&ExecutorState::Squeeze));
+    let fault = rig.executor.fault();
+    assert_eq!(fault.code(), ReasonCode::StageTimeout);
+    assert_eq!(fault.joint, ExecutorState::Squeeze as u32);
+}
+
+#[test]
+fn stuck_finger_times_out_with_a_clear_reason() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.robot.wall_half_width_m = Some(0.2);
+    rig.robot.stuck_finger = Some(Side::Right.hand().start + 2);
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(rig.run_until(ExecutorState::Fault, 3000));
+    let fault = rig.executor.fault();
+    assert_eq!(fault.code(), ReasonCode::StageTimeout);
+    assert_eq!(fault.joint, ExecutorState::FingerClose as u32);
+    assert!(fault.to_string().contains("FingerClose"), "{fault}");
+}
+
+#[test]
+fn force_above_the_ceiling_faults() {
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.robot.wall_half_width_m = Some(0.2);
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(rig.run_until(ExecutorState::FingerClose, 3000));
+    let (state, mut sense) = rig.robot.state();
+    sense.force_n[0][3] = 30.0;
+    let out = rig.cycle_with(&state, &sense, None, None);
+    assert_eq!(out.state, ExecutorState::Fault);
+    assert_eq!(rig.executor.fault().code(), ReasonCode::ForceCeiling);
+    assert_eq!(
+        rig.executor.fault().joint,
+        (Side::Left.hand().start + 3) as u32
+    );
+}
+
+#[test]
+fn palm_on_face_poses_are_what_the_goal_reaches() {
+    let model = RobotModel::own().expect("own model");
+    let goal = goal();
+    for side in Side::BOTH {
+        let reached = model.arm(side).palm_pose(&arm_q(side, &goal));
+        let wanted = palm_on_face(side, &hug_target());
+        assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
+    }
+}
+
+/// One robot-side disturbance per cycle.
+#[derive(Clone, Debug)]
+enum Disturbance {
+    Fresh,
+    Frozen,
+    NanPosition(usize),
+    Jump(usize, f64),
+    Goal(Vec<f64>),
+    Rearm,
+}
+
+fn disturbance() -> impl Strategy<Value = Disturbance> {
+    prop_oneof![
+        10 => Just(Disturbance::Fresh),
+        2 => Just(Disturbance::Frozen),
+        1 => (0..DOF).prop_map(Disturbance::NanPosition),
+        1 => ((0..DOF), -5.0f64..5.0).prop_map(|(joint, value)| Disturbance::Jump(joint, value)),
+        1 => proptest::collection::vec(-4.0f64..4.0, DOF).prop_map(Disturbance::Goal),
+        1 => Just(Disturbance::Rearm),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    #[test]
+    fn no_command_leaves_the_limits_or_the_step_bound(
+        script in proptest::collection::vec(disturbance(), 1..300),
+    ) {
+        let mut rig = Rig::new(ExecutorConfig::default());
+        rig.robot.wall_half_width_m = Some(0.2);
+        let good_goal = goal();
+        let mut seq = 1;
+        for (cycle, item) in script.iter().enumerate() {
+            let (mut state, sense) = rig.robot.state();
+            let mut grasp = None;
+            let mut operator = None;
+            match item {
+                Disturbance::Fresh => {}
+                Disturbance::Frozen => {
+                    state.header.seq -= 1;
+                    rig.robot.seq -= 1;
+                }
+                Disturbance::NanPosition(joint) => state.position_rad[*joint] = f64::NAN,
+                Disturbance::Jump(joint, value) => state.position_rad[*joint] = *value,
+                Disturbance::Goal(values) => {
+                    let mut goal = [0.0; DOF];
+                    goal.copy_from_slice(values);
+                    grasp = Some(grasp_set(&goal, seq));
+                    seq += 1;
+                }
+                Disturbance::Rearm => {
+                    operator = Some(OperatorCommand {
+                        header: Default::default(),
+                        command: OperatorCommandKind::Rearm as u32,
+                        reserved: 0,
+                    });
+                }
+            }
+            if cycle == 1 {
+                grasp = Some(grasp_set(&good_goal, seq));
+                seq += 1;
+            }
+            // cycle_with asserts the envelope on every command.
+            let out = rig.cycle_with(&state, &sense, grasp.as_ref(), operator.as_ref());
+            for (index, value) in out.position_rad.iter().enumerate() {
+                prop_assert!(*value >= JOINT_LIMITS[index].lower_rad && *value <= JOINT_LIMITS[index].upper_rad);
+            }
+        }
+    }
+}
