@@ -1,9 +1,9 @@
 //! Executor parameters: the paper's figures named once, with units in the names.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Which stages run. Switching one off is how the ablations are run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StageSwitches {
     /// q0 → q1 → q2 waypoints; off = straight from q0 to q* ("no motion planning").
@@ -34,7 +34,7 @@ impl Default for StageSwitches {
 }
 
 /// Everything the executor's behaviour depends on.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExecutorConfig {
     /// Control period, s (50 Hz).

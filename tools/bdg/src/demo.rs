@@ -1,0 +1,256 @@
+//! `bdg demo`: one grasp trial across real processes.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use bdg_rt::grasp::{analytic_grasp, HugTarget};
+use bdg_rt::model::RobotModel;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use shm_schema::ports::{open_node, Publisher, Subscriber};
+use shm_schema::{
+    grasp_flags, source, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectTruth,
+    ServiceNames, Zeroable,
+};
+
+use crate::config::StackConfig;
+use crate::supervisor::Supervisor;
+use crate::trial::{Criterion, Judge};
+use crate::DemoArgs;
+
+/// How far outside the faces the analytic grasp puts the palms; the squeeze closes it.
+const PALM_CLEARANCE_M: f64 = 0.01;
+
+fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
+    let stages = &mut config.executor.stages;
+    for name in disabled {
+        let switch = match name.as_str() {
+            "approach" => &mut stages.approach,
+            "hand_preshape" => &mut stages.hand_preshape,
+            "squeeze" => &mut stages.squeeze,
+            "finger_close" => &mut stages.finger_close,
+            "lift" => &mut stages.lift,
+            "hold" => &mut stages.hold,
+            other => bail!(
+                "unknown stage '{other}': use approach, hand_preshape, squeeze, finger_close, lift or hold"
+            ),
+        };
+        *switch = false;
+    }
+    Ok(())
+}
+
+/// The hug target of the object the simulator reports.
+fn hug_target(truth: &ObjectTruth) -> Result<HugTarget> {
+    let [x, y, z] = truth.object_in_torso.translation_m;
+    let [qx, qy, qz, qw] = truth.object_in_torso.rotation_xyzw;
+    let rotation = UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz));
+    let extent = Vector3::from(truth.object_extent_m);
+    // Half the object's extent along the torso y axis, whatever its yaw.
+    let half_width_m = 0.5
+        * (0..3)
+            .map(|axis| {
+                let mut unit = Vector3::zeros();
+                unit[axis] = extent[axis];
+                (rotation * unit).y.abs()
+            })
+            .sum::<f64>();
+    if !(half_width_m.is_finite() && half_width_m > 0.0) {
+        bail!("the simulator reports an object of extent {extent:?} m: nothing to grasp");
+    }
+    Ok(HugTarget {
+        centroid_in_torso: Vector3::new(x, y, z),
+        half_width_m,
+        clearance_m: PALM_CLEARANCE_M,
+    })
+}
+
+/// One trial. Exit code 0 on success, 1 on failure, 2 when the stack itself broke.
+pub fn run(args: &DemoArgs) -> Result<ExitCode> {
+    if !args.scripted {
+        bail!(
+            "only the scripted grasp source exists so far: run `bdg demo --scripted` \
+             (the learned perception + DDPM pipeline is not built yet)"
+        );
+    }
+    let mut config = StackConfig::load(&args.config)?;
+    apply_disabled(&mut config, &args.disable)?;
+    config.executor.validate()?;
+    let pid = std::process::id();
+    let prefix = args.prefix.clone().unwrap_or_else(|| format!("bdg-demo-{pid}"));
+    let names = ServiceNames::new(&prefix).context("bad --prefix")?;
+
+    let run_dir = std::env::temp_dir().join(format!("bdg-demo-{pid}"));
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("cannot create {}", run_dir.display()))?;
+    let rt_config: PathBuf = run_dir.join("rt.toml");
+    std::fs::write(&rt_config, config.rt_toml()?)
+        .with_context(|| format!("cannot write {}", rt_config.display()))?;
+
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let interrupted = interrupted.clone();
+        ctrlc::set_handler(move || interrupted.store(true, Ordering::SeqCst))
+            .context("cannot install the Ctrl-C handler")?;
+    }
+
+    let node = open_node(&format!("bdg-launcher-{pid}"))?;
+    let status_sub = Subscriber::<ExecutorStatus>::for_topic(&node, &names)?;
+    let truth_sub = Subscriber::<ObjectTruth>::for_topic(&node, &names)?;
+    let grasp_pub = Publisher::<GraspSet>::for_topic(&node, &names)?;
+
+    let mut supervisor = Supervisor::default();
+    let mut sim_args = vec!["--prefix".to_string(), prefix.clone()];
+    let mut rt_args = vec![
+        "--prefix".to_string(),
+        prefix.clone(),
+        "--config".to_string(),
+        rt_config.display().to_string(),
+    ];
+    if let Some(core) = config.launch.sim_core {
+        sim_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    if let Some(core) = config.launch.rt_core {
+        rt_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    if let Some(scene) = &args.scene {
+        sim_args.extend(["--scene".to_string(), scene.display().to_string()]);
+    }
+    if let Some(urdf) = &args.urdf {
+        rt_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
+    }
+    if args.lock_step {
+        sim_args.push("--lock-step".to_string());
+        rt_args.push("--lock-step".to_string());
+    }
+    let mode = if args.lock_step { "lock-step" } else { "real time" };
+    println!("bdg demo: starting bdg-sim and bdg-rt ({mode}, services under '{prefix}')");
+    supervisor.spawn("bdg-sim", &sim_args)?;
+    supervisor.spawn("bdg-rt", &rt_args)?;
+
+    let model = match &args.urdf {
+        Some(path) => RobotModel::from_urdf_path(path)?,
+        None => RobotModel::own()?,
+    };
+    let outcome = supervise(
+        &mut supervisor,
+        &status_sub,
+        &truth_sub,
+        &grasp_pub,
+        &model,
+        args,
+        &interrupted,
+    );
+    supervisor.shutdown(Duration::from_secs(3));
+    let _ = std::fs::remove_dir_all(&run_dir);
+    outcome
+}
+
+fn supervise(
+    supervisor: &mut Supervisor,
+    status_sub: &Subscriber<ExecutorStatus>,
+    truth_sub: &Subscriber<ObjectTruth>,
+    grasp_pub: &Publisher<GraspSet>,
+    model: &RobotModel,
+    args: &DemoArgs,
+    interrupted: &AtomicBool,
+) -> Result<ExitCode> {
+    let started = Instant::now();
+    let wall_timeout = Duration::from_secs_f64(args.wall_timeout_s.max(1.0));
+    let mut status = ExecutorStatus::zeroed();
+    let mut truth = ObjectTruth::zeroed();
+    let mut have_status = false;
+    let mut have_truth = false;
+    let mut judge = Judge::new(Criterion::default());
+    let mut goal_sent_at: Option<Instant> = None;
+    let mut last_state = ExecutorState::Idle;
+    let mut done_at_sim_s: Option<f64> = None;
+    loop {
+        if interrupted.load(Ordering::SeqCst) {
+            println!("bdg demo: interrupted; stopping the processes");
+            return Ok(ExitCode::from(130));
+        }
+        if let Some((name, exit)) = supervisor.exited() {
+            println!("bdg demo: FAILURE — {name} exited unexpectedly ({exit})");
+            return Ok(ExitCode::from(2));
+        }
+        if started.elapsed() > wall_timeout {
+            let verdict = judge.verdict();
+            println!(
+                "bdg demo: FAILURE — no result within {:.0} s of wall time (executor {}, lifted {:.3} m)",
+                wall_timeout.as_secs_f64(),
+                ExecutorState::from_u32(status.state).map_or("?", ExecutorState::name),
+                verdict.max_lift_m
+            );
+            return Ok(ExitCode::from(1));
+        }
+        have_status |= status_sub.latest_into(&mut status)?;
+        while truth_sub.latest_into(&mut truth)? {
+            have_truth = true;
+            judge.observe(&truth);
+        }
+        let state = ExecutorState::from_u32(status.state).unwrap_or(ExecutorState::Fault);
+        if state != last_state && have_status {
+            println!("bdg demo: executor {} → {}", last_state.name(), state.name());
+            last_state = state;
+        }
+
+        if goal_sent_at.is_none() {
+            if have_status && have_truth && status.cycle > 0 && state == ExecutorState::Idle {
+                let target = hug_target(&truth)?;
+                let goal = analytic_grasp(model, &target).context("no analytic grasp")?;
+                let mut set = GraspSet::zeroed();
+                set.header = Header::now(1, source::LAUNCHER);
+                set.count = 1;
+                set.candidates[0].joints_rad = goal;
+                set.candidates[0].score = 1.0;
+                set.candidates[0].flags = grasp_flags::VALID;
+                grasp_pub.publish(&set)?;
+                judge.start(&truth);
+                goal_sent_at = Some(Instant::now());
+                let c = target.centroid_in_torso;
+                println!(
+                    "bdg demo: goal sent: palms on the faces y = ±{:.3} m of the object at ({:.3}, {:.3}, {:.3}) m",
+                    target.half_width_m, c.x, c.y, c.z
+                );
+            }
+        } else {
+            if status.rejected_goals > 0 {
+                println!("bdg demo: FAILURE — executor rejected the goal: {}", status.last_rejection);
+                return Ok(ExitCode::from(1));
+            }
+            let verdict = judge.verdict();
+            let summary = format!(
+                "object lifted {:.3} m, held {:.2} s, {:.1} s after the goal (sim time); \
+                 executor {}, {} deadline misses, worst lateness {:.2} ms",
+                verdict.max_lift_m,
+                verdict.hold_s,
+                verdict.elapsed_s,
+                state.name(),
+                status.deadline_misses,
+                status.worst_lateness_ns as f64 / 1e6
+            );
+            if verdict.success && state == ExecutorState::Done {
+                println!("bdg demo: SUCCESS — {summary}");
+                return Ok(ExitCode::SUCCESS);
+            }
+            if state == ExecutorState::Fault {
+                println!("bdg demo: FAILURE — {summary}; fault: {}", status.fault);
+                return Ok(ExitCode::from(1));
+            }
+            if state == ExecutorState::Done && done_at_sim_s.is_none() {
+                done_at_sim_s = Some(truth.sim_time_s);
+            }
+            // Once Done, the object has a few more seconds to show it is held.
+            let done_long_ago = done_at_sim_s.is_some_and(|at| truth.sim_time_s - at > 3.0);
+            if judge.expired() || done_long_ago {
+                println!("bdg demo: FAILURE — {summary}");
+                return Ok(ExitCode::from(1));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
