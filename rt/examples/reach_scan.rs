@@ -1,5 +1,5 @@
 //! Scans box centroids for which the analytic hug is reachable (a tool for choosing scenes).
-use bdg_rt::grasp::{analytic_grasp, HugTarget};
+use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
 use bdg_rt::model::RobotModel;
 use nalgebra::Vector3;
 
@@ -18,9 +18,9 @@ fn main() -> anyhow::Result<()> {
             let target = HugTarget {
                 centroid_in_torso: Vector3::new(x, 0.0, z),
                 half_width_m,
-                clearance_m: 0.0,
+                half_height_m: 0.125,
             };
-            row.push(if analytic_grasp(&model, &target).is_ok() {
+            row.push(if analytic_grasp(&model, &target, &HugShape::default()).is_ok() {
                 '#'
             } else {
                 '.'

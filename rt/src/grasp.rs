@@ -1,6 +1,14 @@
-//! The analytic bimanual grasp: palms on two opposite faces of an object, at the height and
-//! depth of its centroid, fingers forward. It is the scripted goal of `bdg demo --scripted` and
-//! the "no DDPM" baseline of the ablations (symmetric open palms at the centroid).
+//! The analytic bimanual grasp: palms flat on two opposite faces of the object, centred on them
+//! in depth, fingers forward. It is the scripted goal of `bdg demo --scripted` and the
+//! "no DDPM" baseline of the ablations (symmetric open palms on the object).
+//!
+//! Height: not at the centroid but just below the top edge, fingers tilted down. The H1-2
+//! wrist stands about 1.5 cm proud of the palm plane behind the palm, and the RH56DFTP thumb
+//! 2–4 cm proud on its side: with the fingers horizontal at the centroid's height the palm
+//! never reaches a flat face (measured in the simulator: it stops 4.9 cm off the face and only
+//! the thumbs press). With the palm a centimetre below the top edge and the fingers 45° down,
+//! the thumb and the wrist pass over the top edge — the way a person carries a box from the
+//! sides, thumbs on top.
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use shm_schema::{Side, DOF};
@@ -14,8 +22,29 @@ pub struct HugTarget {
     pub centroid_in_torso: Vector3<f64>,
     /// Half the object's extent along the torso y axis (between the palms), m.
     pub half_width_m: f64,
+    /// Half the object's height (torso z), m.
+    pub half_height_m: f64,
+}
+
+/// How the palms meet the faces.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HugShape {
     /// Palms stop this far outside the faces; the squeeze closes the gap, m.
     pub clearance_m: f64,
+    /// Palm origin this far below the top edge, m (see the module doc).
+    pub palm_below_top_m: f64,
+    /// Fingers this far below horizontal, rad.
+    pub fingers_down_rad: f64,
+}
+
+impl Default for HugShape {
+    fn default() -> Self {
+        HugShape {
+            clearance_m: 0.01,
+            palm_below_top_m: 0.012,
+            fingers_down_rad: std::f64::consts::FRAC_PI_4,
+        }
+    }
 }
 
 /// Why no analytic grasp was found.
@@ -37,25 +66,29 @@ pub enum GraspError {
         /// Where the palm should have gone.
         palm_in_torso_m: [f64; 3],
         /// The IK failure.
-        source: IkError,
+        source: Box<IkError>,
     },
 }
 
-/// Palm pose for `side` on the face of the target: palm normal pointing into the object (toward
-/// the torso's y = centroid plane), fingers along +x (away from the robot).
-pub fn palm_on_face(side: Side, target: &HugTarget) -> Isometry3<f64> {
+/// Palm pose for `side` on the face of the target: palm normal pointing into the object,
+/// fingers forward and tilted down by the shape's angle.
+pub fn palm_on_face(side: Side, target: &HugTarget, shape: &HugShape) -> Isometry3<f64> {
     let outward = match side {
         Side::Left => 1.0,
         Side::Right => -1.0,
     };
-    let position = target.centroid_in_torso
-        + Vector3::new(
-            0.0,
-            outward * (target.half_width_m + target.clearance_m),
-            0.0,
-        );
+    let centroid = target.centroid_in_torso;
+    let position = Vector3::new(
+        centroid.x,
+        centroid.y + outward * (target.half_width_m + shape.clearance_m),
+        centroid.z + target.half_height_m - shape.palm_below_top_m,
+    );
     let normal = Vector3::new(0.0, -outward, 0.0);
-    let fingers = Vector3::x();
+    let fingers = Vector3::new(
+        shape.fingers_down_rad.cos(),
+        0.0,
+        -shape.fingers_down_rad.sin(),
+    );
     let third = normal.cross(&fingers);
     let axes = Matrix3::from_columns(&[fingers, third, normal]);
     Isometry3::from_parts(
@@ -64,32 +97,48 @@ pub fn palm_on_face(side: Side, target: &HugTarget) -> Isometry3<f64> {
     )
 }
 
-/// Seed of the IK: elbows bent, forearms forward, a pose near the hug.
+/// Seed of the IK: a configuration near the hug (found by IK on the default box).
 fn hug_seed(side: Side) -> [f64; ARM_JOINTS] {
     let mirror = match side {
         Side::Left => 1.0,
         Side::Right => -1.0,
     };
-    [-0.4, 0.2 * mirror, 0.0, 1.2, 0.0, 0.0, 0.0]
+    [
+        -0.97,
+        0.82 * mirror,
+        -1.0 * mirror,
+        -0.26,
+        -2.0 * mirror,
+        0.4 * mirror,
+        1.27 * mirror,
+    ]
 }
 
 /// The 26 goal values for hugging `target`: both arms by IK, hands open.
-pub fn analytic_grasp(model: &RobotModel, target: &HugTarget) -> Result<[f64; DOF], GraspError> {
+pub fn analytic_grasp(
+    model: &RobotModel,
+    target: &HugTarget,
+    shape: &HugShape,
+) -> Result<[f64; DOF], GraspError> {
     for (name, value) in [
         ("centroid x", target.centroid_in_torso.x),
         ("centroid y", target.centroid_in_torso.y),
         ("centroid z", target.centroid_in_torso.z),
-        ("clearance_m", target.clearance_m),
+        ("clearance_m", shape.clearance_m),
+        ("palm_below_top_m", shape.palm_below_top_m),
+        ("fingers_down_rad", shape.fingers_down_rad),
     ] {
         if !value.is_finite() {
             return Err(GraspError::InvalidTarget { name, value });
         }
     }
-    if !(target.half_width_m.is_finite() && target.half_width_m > 0.0) {
-        return Err(GraspError::InvalidTarget {
-            name: "half_width_m",
-            value: target.half_width_m,
-        });
+    for (name, value) in [
+        ("half_width_m", target.half_width_m),
+        ("half_height_m", target.half_height_m),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(GraspError::InvalidTarget { name, value });
+        }
     }
     let mut goal = [0.0; DOF];
     let params = IkParams {
@@ -98,7 +147,7 @@ pub fn analytic_grasp(model: &RobotModel, target: &HugTarget) -> Result<[f64; DO
         ..IkParams::default()
     };
     for side in Side::BOTH {
-        let palm = palm_on_face(side, target);
+        let palm = palm_on_face(side, target, shape);
         let solution = model
             .arm(side)
             .ik(&palm, &hug_seed(side), &params)
@@ -109,7 +158,7 @@ pub fn analytic_grasp(model: &RobotModel, target: &HugTarget) -> Result<[f64; DO
                     palm.translation.vector.y,
                     palm.translation.vector.z,
                 ],
-                source,
+                source: Box::new(source),
             })?;
         goal[side.arm()].copy_from_slice(&solution.q);
     }
@@ -120,33 +169,51 @@ pub fn analytic_grasp(model: &RobotModel, target: &HugTarget) -> Result<[f64; DO
 mod tests {
     use super::*;
 
-    #[test]
-    fn palms_face_each_other_on_opposite_faces() {
-        let target = HugTarget {
-            centroid_in_torso: Vector3::new(0.45, 0.0, 0.1),
+    fn default_box() -> HugTarget {
+        HugTarget {
+            centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
             half_width_m: 0.2,
-            clearance_m: 0.01,
-        };
-        let left = palm_on_face(Side::Left, &target);
-        let right = palm_on_face(Side::Right, &target);
+            half_height_m: 0.125,
+        }
+    }
+
+    #[test]
+    fn palms_face_each_other_on_opposite_faces_below_the_top_edge() {
+        let shape = HugShape::default();
+        let left = palm_on_face(Side::Left, &default_box(), &shape);
+        let right = palm_on_face(Side::Right, &default_box(), &shape);
         assert!((left.translation.vector.y - 0.21).abs() < 1e-12);
         assert!((right.translation.vector.y + 0.21).abs() < 1e-12);
+        assert!((left.translation.vector.z - 0.238).abs() < 1e-12);
         let left_normal = left.rotation * Vector3::z();
         let right_normal = right.rotation * Vector3::z();
         assert!((left_normal + Vector3::y()).norm() < 1e-12);
         assert!((right_normal - Vector3::y()).norm() < 1e-12);
+        let fingers = left.rotation * Vector3::x();
+        assert!(fingers.x > 0.7 && fingers.z < -0.7);
+    }
+
+    #[test]
+    fn the_default_box_is_reachable_and_palms_land_where_asked() {
+        let model = RobotModel::own().expect("own model loads");
+        let shape = HugShape::default();
+        let goal = analytic_grasp(&model, &default_box(), &shape).expect("reachable");
+        for side in Side::BOTH {
+            let reached = model
+                .arm(side)
+                .palm_pose(&crate::model::arm_q(side, &goal));
+            let wanted = palm_on_face(side, &default_box(), &shape);
+            assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
+        }
     }
 
     #[test]
     fn nan_centroid_is_rejected() {
         let model = RobotModel::own().expect("own model loads");
-        let target = HugTarget {
-            centroid_in_torso: Vector3::new(f64::NAN, 0.0, 0.1),
-            half_width_m: 0.2,
-            clearance_m: 0.01,
-        };
+        let mut target = default_box();
+        target.centroid_in_torso.x = f64::NAN;
         assert!(matches!(
-            analytic_grasp(&model, &target),
+            analytic_grasp(&model, &target, &HugShape::default()),
             Err(GraspError::InvalidTarget { .. })
         ));
     }

@@ -2,4 +2,7 @@
 //! machine, the safety envelope and the 50 Hz driver. The executor core is pure (no I/O), so the
 //! same code runs on the wall clock, in lock-step with the simulator and in replay.
 
+pub mod driver;
+pub mod executor;
+pub mod grasp;
 pub mod model;

@@ -588,6 +588,14 @@ pub struct ObjectTruth {
     pub object_on_table: u32,
     /// Number of robot colliders touching the object.
     pub robot_contacts: u32,
+    /// Extent of the object's bounding box in its own frame (x, y, z), m.
+    pub object_extent_m: [f64; 3],
+    /// Object mass, kg.
+    pub object_mass_kg: f64,
+    /// Object kind: 1 box, 2 ball, 3 bucket, 4 basin, 5 barrel (0 unknown).
+    pub object_kind: u32,
+    /// Keeps the layout explicit; always 0.
+    pub reserved: u32,
 }
 
 /// Commands from an operator (or the launcher) to the executor.

@@ -49,10 +49,9 @@ pub struct ExecutorConfig {
     pub planning_velocity_fraction: f64,
     /// q2: q* backed off along each palm normal by this, m.
     pub pregrasp_backoff_m: f64,
-    /// q1: the q2 palms raised by this, m ...
-    pub lateral_raise_m: f64,
-    /// ... and moved further out along the palm normals by this, m.
-    pub lateral_out_m: f64,
+    /// q1: shoulder roll (abduction, left positive, right mirrored) of the arms lifted
+    /// laterally, rad; the other joints keep their rest values.
+    pub lateral_shoulder_roll_rad: f64,
     /// Duration of the hand preshape, s (fingers also obey their speed limit).
     pub preshape_s: f64,
     /// Palm speed toward the midpoint during the squeeze, m/s.
@@ -107,8 +106,7 @@ impl Default for ExecutorConfig {
             min_segment_s: 0.4,
             planning_velocity_fraction: 0.25,
             pregrasp_backoff_m: 0.08,
-            lateral_raise_m: 0.10,
-            lateral_out_m: 0.06,
+            lateral_shoulder_roll_rad: 1.0,
             preshape_s: 0.5,
             squeeze_speed_mps: 0.05,
             squeeze_still_motion_m: 0.0005,
@@ -120,7 +118,7 @@ impl Default for ExecutorConfig {
             tactile_threshold_raw: 300,
             finger_closed_tolerance_rad: 0.15,
             finger_timeout_s: 3.0,
-            lift_height_m: 0.08,
+            lift_height_m: 0.10,
             lift_speed_mps: 0.05,
             hold_s: 2.0,
             force_ceiling_n: 25.0,
@@ -180,10 +178,9 @@ impl ExecutorConfig {
                 });
             }
         }
-        let non_negative: [(&'static str, f64); 7] = [
+        let non_negative: [(&'static str, f64); 6] = [
+            ("lateral_shoulder_roll_rad", self.lateral_shoulder_roll_rad),
             ("pregrasp_backoff_m", self.pregrasp_backoff_m),
-            ("lateral_raise_m", self.lateral_raise_m),
-            ("lateral_out_m", self.lateral_out_m),
             ("squeeze_min_gap_m", self.squeeze_min_gap_m),
             (
                 "finger_closed_tolerance_rad",

@@ -1,6 +1,7 @@
 //! Waypoints of the approach and the timing of each interpolated segment.
 //!
-//! q0 (where the arms are) → q1 (the pre-grasp palms raised and moved out, clear of the table)
+//! q0 (where the arms are) → q1 (palms raised, out to the side and close to the torso, clear of
+//! the table)
 //! → q2 (q* with each palm backed off along its normal) → q* (the goal). Segments are linear in
 //! joint space; each lasts long enough that neither palm's straight-line displacement exceeds
 //! the stage's palm speed and no joint exceeds its share of the velocity limit.
@@ -98,7 +99,17 @@ fn solve(
         orientation_tolerance_rad: 1e-2,
         ..IkParams::default()
     };
-    match arm.ik(target, seed, &params) {
+    solve_with(arm, target, seed, &params, cycle)
+}
+
+fn solve_with(
+    arm: &ArmChain,
+    target: &Isometry3<f64>,
+    seed: &[f64; ARM_JOINTS],
+    params: &IkParams,
+    cycle: u64,
+) -> Result<[f64; ARM_JOINTS], Reason> {
+    match arm.ik(target, seed, params) {
         Ok(solution) => Ok(solution.q),
         Err(error) => Err(Reason::new(
             ReasonCode::PlanningFailed,
@@ -127,9 +138,10 @@ pub fn plan_grasp(
     // During the approach the fingers stay open and the thumbs already turn to the goal.
     let mut open_hands = *goal_rad;
     for side in Side::BOTH {
+        // The five closing actuators open; the thumb rotation (last) keeps the goal's value.
         let hand = side.hand();
-        for index in hand.start..hand.start + 5 {
-            open_hands[index] = 0.0;
+        for value in &mut open_hands[hand.start..hand.end - 1] {
+            *value = 0.0;
         }
     }
     let mut q2 = open_hands;
@@ -142,11 +154,15 @@ pub fn plan_grasp(
             let normal = palm.rotation * Vector3::z();
             let pregrasp = shifted(&palm, &(-config.pregrasp_backoff_m * normal));
             let q2_arm = solve(arm, &pregrasp, &goal_arm, cycle)?;
-            let raised = shifted(
-                &pregrasp,
-                &(config.lateral_raise_m * Vector3::z() - config.lateral_out_m * normal),
-            );
-            let q1_arm = solve(arm, &raised, &q2_arm, cycle)?;
+            // q1: the arms lifted laterally — the rest pose with the shoulders abducted —
+            // so the hands rise beside the body, never forward under the table's edge.
+            let mut q1_arm = arm_q(side, start_rad);
+            let abduction = match side {
+                Side::Left => config.lateral_shoulder_roll_rad,
+                Side::Right => -config.lateral_shoulder_roll_rad,
+            };
+            let roll = arm.joints()[1].limit;
+            q1_arm[1] = abduction.clamp(roll.lower_rad, roll.upper_rad);
             q2[side.arm()].copy_from_slice(&q2_arm);
             q1[side.arm()].copy_from_slice(&q1_arm);
         }

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use bdg_rt::grasp::{analytic_grasp, HugTarget};
+use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
 use bdg_rt::model::RobotModel;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shm_schema::ports::{open_node, Publisher, Subscriber};
@@ -20,9 +20,6 @@ use crate::config::StackConfig;
 use crate::supervisor::Supervisor;
 use crate::trial::{Criterion, Judge};
 use crate::DemoArgs;
-
-/// How far outside the faces the analytic grasp puts the palms; the squeeze closes it.
-const PALM_CLEARANCE_M: f64 = 0.01;
 
 fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
     let stages = &mut config.executor.stages;
@@ -49,22 +46,25 @@ fn hug_target(truth: &ObjectTruth) -> Result<HugTarget> {
     let [qx, qy, qz, qw] = truth.object_in_torso.rotation_xyzw;
     let rotation = UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz));
     let extent = Vector3::from(truth.object_extent_m);
-    // Half the object's extent along the torso y axis, whatever its yaw.
-    let half_width_m = 0.5
-        * (0..3)
+    // Half the object's extent along a torso axis, whatever its orientation.
+    let half_extent_along = |torso_axis: usize| {
+        0.5 * (0..3)
             .map(|axis| {
-                let mut unit = Vector3::zeros();
-                unit[axis] = extent[axis];
-                (rotation * unit).y.abs()
+                let mut edge = Vector3::zeros();
+                edge[axis] = extent[axis];
+                (rotation * edge)[torso_axis].abs()
             })
-            .sum::<f64>();
+            .sum::<f64>()
+    };
+    let half_width_m = half_extent_along(1);
+    let half_height_m = half_extent_along(2);
     if !(half_width_m.is_finite() && half_width_m > 0.0) {
         bail!("the simulator reports an object of extent {extent:?} m: nothing to grasp");
     }
     Ok(HugTarget {
         centroid_in_torso: Vector3::new(x, y, z),
         half_width_m,
-        clearance_m: PALM_CLEARANCE_M,
+        half_height_m,
     })
 }
 
@@ -201,7 +201,7 @@ fn supervise(
         if goal_sent_at.is_none() {
             if have_status && have_truth && status.cycle > 0 && state == ExecutorState::Idle {
                 let target = hug_target(&truth)?;
-                let goal = analytic_grasp(model, &target).context("no analytic grasp")?;
+                let goal = analytic_grasp(model, &target, &HugShape::default()).context("no analytic grasp")?;
                 let mut set = GraspSet::zeroed();
                 set.header = Header::now(1, source::LAUNCHER);
                 set.count = 1;

@@ -1,1 +1,391 @@
-fn main(){}
+//! `bdg-sim`: the physics stand-in for the robot. Publishes `JointState`, `HandSense` and
+//! `ObjectTruth` every 20 ms period with one seq, notifies `robot_state_event`, and tracks the
+//! newest `JointCommand`, either on the wall clock (absolute 20 ms deadlines) or in lock-step with
+//! the executor (one period per command, as fast as both can go).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+use iceoryx2::prelude::*;
+
+use bdg_rt::driver::{install_stop_handler, PeriodicTimer};
+use bdg_sim::{SceneConfig, SimWorld, CONTROL_PERIOD_S};
+use shm_schema::ports::{
+    open_node_with, EventQos, Ipc, Listener, Notifier, Publisher, SignalHandlingMode, Subscriber,
+};
+use shm_schema::{
+    source, HandSense, Header, JointCommand, JointState, ObjectTruth, ServiceNames, Zeroable,
+};
+
+/// The H1-2 + RH56DFTP physics simulator of the bimanual grasp stack.
+#[derive(Debug, Parser)]
+#[command(name = "bdg-sim", version, about)]
+struct Args {
+    /// Scene TOML (bdg_sim::SceneConfig); the default box scene otherwise.
+    #[arg(long, value_name = "FILE.toml")]
+    scene: Option<PathBuf>,
+    /// Step one period per executor command instead of on the wall clock.
+    #[arg(long)]
+    lock_step: bool,
+    /// In lock-step, how long to wait for the executor's command before stepping anyway with
+    /// the last targets (the hardware keeps going too), ms.
+    #[arg(long, value_name = "MS", default_value_t = 2000)]
+    lock_step_timeout_ms: u64,
+    /// Pin the process to this CPU core (a warning, not an error, if that fails).
+    #[arg(long, value_name = "N")]
+    core: Option<usize>,
+    /// Service prefix (else $BDG_SERVICE_PREFIX, else "bdg").
+    #[arg(long, value_name = "P")]
+    prefix: Option<String>,
+    /// Exit after this many periods (tests).
+    #[arg(long, value_name = "N")]
+    max_periods: Option<u64>,
+    /// Print the object's ground truth every N periods.
+    #[arg(long, value_name = "N")]
+    print_truth_every: Option<u64>,
+    /// Print the scene as TOML (a template to edit) and exit.
+    #[arg(long)]
+    print_scene: bool,
+}
+
+/// The simulator's ports.
+struct Ports {
+    node: Node<Ipc>,
+    names: ServiceNames,
+    joint_state: Publisher<JointState>,
+    hand_sense: Publisher<HandSense>,
+    object_truth: Publisher<ObjectTruth>,
+    command: Subscriber<JointCommand>,
+    state_ready: Notifier,
+    command_ready: Option<Listener>,
+}
+
+impl Ports {
+    fn open(names: ServiceNames, lock_step: bool) -> Result<Self> {
+        let node = open_node_with("bdg-sim", SignalHandlingMode::Disabled)?;
+        let ports = Ports {
+            joint_state: Publisher::for_topic(&node, &names)?,
+            hand_sense: Publisher::for_topic(&node, &names)?,
+            object_truth: Publisher::for_topic(&node, &names)?,
+            command: Subscriber::for_topic(&node, &names)?,
+            state_ready: Notifier::create(&node, &names.robot_state_event(), &EventQos::LOCK_STEP)?,
+            command_ready: if lock_step {
+                Some(Listener::create(
+                    &node,
+                    &names.command_event(),
+                    &EventQos::LOCK_STEP,
+                )?)
+            } else {
+                None
+            },
+            node,
+            names,
+        };
+        Ok(ports)
+    }
+
+    /// Publishes the world's state as period `seq` and wakes the executor.
+    fn publish(&self, world: &SimWorld, seq: u64) -> Result<()> {
+        let header = Header::now(seq, source::SIMULATOR);
+        self.joint_state.publish_in_place(|state| {
+            world.fill_joint_state(state);
+            state.header = header;
+        })?;
+        self.hand_sense.publish_in_place(|sense| {
+            world.fill_hand_sense(sense);
+            sense.header = header;
+        })?;
+        self.object_truth.publish_in_place(|truth| {
+            world.fill_object_truth(truth);
+            truth.header = header;
+        })?;
+        self.state_ready.notify()?;
+        Ok(())
+    }
+
+    /// Number of processes listening for our state events: a lock-step executor.
+    fn state_listeners(&self) -> Result<usize> {
+        let qos = EventQos::LOCK_STEP;
+        let service = self
+            .node
+            .service_builder(&self.names.robot_state_event().as_str().try_into()?)
+            .event()
+            .max_notifiers(qos.max_notifiers)
+            .max_listeners(qos.max_listeners)
+            .max_nodes(qos.max_nodes)
+            .event_id_max_value(qos.event_id_max_value)
+            .disable_notifier_created_event()
+            .disable_notifier_dropped_event()
+            .disable_notifier_dead_event()
+            .disable_deadline()
+            .open_or_create()
+            .map_err(|e| {
+                anyhow::anyhow!("cannot open {}: {e:?}", self.names.robot_state_event())
+            })?;
+        Ok(service.dynamic_config().number_of_listeners())
+    }
+}
+
+/// Counts for the report at exit.
+#[derive(Debug, Default)]
+struct Stats {
+    periods: u64,
+    commands_applied: u64,
+    commands_rejected: u64,
+    lock_step_timeouts: u64,
+    answers_without_command: u64,
+    missed_deadlines: u64,
+    step_total: Duration,
+    step_worst: Duration,
+}
+
+/// Takes the newest command, if any, into the world. Returns the command's `state_seq`.
+fn take_newest_command(
+    ports: &Ports,
+    world: &mut SimWorld,
+    command: &mut JointCommand,
+    stats: &mut Stats,
+) -> Result<Option<u64>> {
+    if !ports.command.latest_into(command)? {
+        return Ok(None);
+    }
+    match world.apply_command(command) {
+        Ok(()) => stats.commands_applied += 1,
+        Err(error) => {
+            stats.commands_rejected += 1;
+            if stats.commands_rejected <= 10 {
+                tracing::warn!(
+                    "command seq {} (for state {}) rejected, previous targets kept: {error}",
+                    command.header.seq,
+                    command.state_seq
+                );
+            }
+        }
+    }
+    Ok(Some(command.state_seq))
+}
+
+fn step(world: &mut SimWorld, stats: &mut Stats) -> Result<()> {
+    let started = Instant::now();
+    world.step_period(CONTROL_PERIOD_S)?;
+    let took = started.elapsed();
+    stats.step_total += took;
+    stats.step_worst = stats.step_worst.max(took);
+    stats.periods += 1;
+    Ok(())
+}
+
+fn print_truth(world: &SimWorld, seq: u64) {
+    let mut truth = ObjectTruth::zeroed();
+    world.fill_object_truth(&mut truth);
+    let p = truth.object_in_torso.translation_m;
+    let p0 = truth.initial_object_in_torso.translation_m;
+    println!(
+        "truth seq {seq} t {:.2} s: object at ({:.3}, {:.3}, {:.3}) m, lifted {:+.3} m, \
+         on table {}, robot contacts {}",
+        truth.sim_time_s,
+        p[0],
+        p[1],
+        p[2],
+        p[2] - p0[2],
+        truth.object_on_table,
+        truth.robot_contacts
+    );
+}
+
+/// Waits until a lock-step executor listens for our state events (or we are stopped).
+fn wait_for_executor(ports: &Ports, stop: &AtomicBool) -> Result<bool> {
+    let mut announced = false;
+    while !stop.load(Ordering::Relaxed) {
+        if ports.state_listeners()? > 0 {
+            return Ok(true);
+        }
+        if !announced {
+            eprintln!("bdg-sim: waiting for the executor (bdg-rt --lock-step) to appear");
+            announced = true;
+        }
+        bdg_rt::driver::sleep_for(Duration::from_millis(20));
+    }
+    Ok(false)
+}
+
+fn run_lock_step(
+    ports: &Ports,
+    world: &mut SimWorld,
+    args: &Args,
+    stop: &AtomicBool,
+    stats: &mut Stats,
+) -> Result<()> {
+    let Some(listener) = &ports.command_ready else {
+        bail!("lock-step needs the command-ready listener");
+    };
+    if !wait_for_executor(ports, stop)? {
+        return Ok(());
+    }
+    let timeout = Duration::from_millis(args.lock_step_timeout_ms.max(1));
+    let mut command = JointCommand::zeroed();
+    let mut seq = 1;
+    listener.try_drain()?;
+    ports.publish(world, seq)?;
+    loop {
+        if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
+            return Ok(());
+        }
+        // The executor answers every state event, with or without a command for it.
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                stats.lock_step_timeouts += 1;
+                if stats.lock_step_timeouts <= 10 {
+                    tracing::warn!(
+                        "no answer to state {seq} within {timeout:?}; stepping with the last targets"
+                    );
+                }
+                break;
+            }
+            match listener.wait_timeout(left) {
+                Ok(0) => continue,
+                Ok(_) => {
+                    match take_newest_command(ports, world, &mut command, stats)? {
+                        Some(state_seq) if state_seq >= seq => {}
+                        _ => stats.answers_without_command += 1,
+                    }
+                    break;
+                }
+                Err(error) if error.is_interrupt() => {
+                    if stop.load(Ordering::Relaxed) {
+                        return Ok(());
+                    }
+                }
+                Err(error) => return Err(error.into()),
+            }
+        }
+        step(world, stats)?;
+        seq += 1;
+        // Wake-ups that arrive late belong to an old state.
+        listener.try_drain()?;
+        ports.publish(world, seq)?;
+        if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
+            if seq % every == 0 {
+                print_truth(world, seq);
+            }
+        }
+    }
+}
+
+fn run_real_time(
+    ports: &Ports,
+    world: &mut SimWorld,
+    args: &Args,
+    stop: &AtomicBool,
+    stats: &mut Stats,
+) -> Result<()> {
+    let mut command = JointCommand::zeroed();
+    let mut seq = 1;
+    ports.publish(world, seq)?;
+    let mut timer = PeriodicTimer::new(Duration::from_secs_f64(CONTROL_PERIOD_S));
+    loop {
+        if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
+            return Ok(());
+        }
+        let wake = timer.wait_next();
+        stats.missed_deadlines += wake.missed_periods;
+        take_newest_command(ports, world, &mut command, stats)?;
+        step(world, stats)?;
+        seq += 1;
+        ports.publish(world, seq)?;
+        if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
+            if seq % every == 0 {
+                print_truth(world, seq);
+            }
+        }
+    }
+}
+
+fn pin_to_core(core: usize) {
+    let pinned = core_affinity::get_core_ids()
+        .and_then(|ids| ids.into_iter().find(|id| id.id == core))
+        .is_some_and(core_affinity::set_for_current);
+    if !pinned {
+        eprintln!("bdg-sim: warning: cannot pin to core {core}; running unpinned");
+    }
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+
+    let scene = match &args.scene {
+        Some(path) => SceneConfig::from_toml_file(path)?,
+        None => SceneConfig::default(),
+    };
+    if args.print_scene {
+        print!("{}", scene.to_toml_string());
+        return Ok(());
+    }
+    let names = match &args.prefix {
+        Some(prefix) => ServiceNames::new(prefix),
+        None => ServiceNames::from_env(),
+    }
+    .context("invalid service prefix (letters, digits, '_', '-', '/'; at most 64)")?;
+    if let Some(core) = args.core {
+        pin_to_core(core);
+    }
+    let stop = install_stop_handler().context("cannot install the SIGINT/SIGTERM handler")?;
+    let mut world = SimWorld::new(scene).context("cannot build the simulated world")?;
+    let ports = Ports::open(names, args.lock_step)?;
+    eprintln!(
+        "bdg-sim: scene '{}', {}, physics {:.0} Hz × {} solver substeps, period {:.0} ms, \
+         services under '{}'",
+        world.scene().name,
+        if args.lock_step {
+            format!("lock-step (timeout {} ms)", args.lock_step_timeout_ms)
+        } else {
+            "real time".to_owned()
+        },
+        world.physics_rate_hz(),
+        world.scene().physics.solver_iterations,
+        CONTROL_PERIOD_S * 1e3,
+        ports.names.prefix(),
+    );
+
+    let mut stats = Stats::default();
+    let started = Instant::now();
+    let result = if args.lock_step {
+        run_lock_step(&ports, &mut world, &args, stop, &mut stats)
+    } else {
+        run_real_time(&ports, &mut world, &args, stop, &mut stats)
+    };
+    let mean_ms = if stats.periods > 0 {
+        stats.step_total.as_secs_f64() * 1e3 / stats.periods as f64
+    } else {
+        0.0
+    };
+    eprintln!(
+        "bdg-sim: {} periods ({:.2} s simulated) in {:.2} s; physics {:.2} ms mean, {:.2} ms worst \
+         per period; {} commands applied, {} rejected; {} lock-step timeouts, {} answers without \
+         a command; {} missed deadlines",
+        stats.periods,
+        world.sim_time_s(),
+        started.elapsed().as_secs_f64(),
+        mean_ms,
+        stats.step_worst.as_secs_f64() * 1e3,
+        stats.commands_applied,
+        stats.commands_rejected,
+        stats.lock_step_timeouts,
+        stats.answers_without_command,
+        stats.missed_deadlines,
+    );
+    result
+}

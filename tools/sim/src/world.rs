@@ -1,0 +1,272 @@
+//! [`SimWorld`]: the robot, the table and the object in one rapier world, stepped one control
+//! period at a time, with the robot's inputs and outputs in the wire types.
+
+use nalgebra::{Isometry3, Vector3};
+use rapier3d::math::Vector;
+use rapier3d::prelude::PhysicsWorld;
+use shm_schema::{
+    check_positions, CommandMode, HandSense, JointCommand, JointState, ObjectTruth, Side, DOF,
+    HAND_DOF, TAXELS_PER_HAND,
+};
+
+use crate::convert::{from_pose, from_vector, to_wire_pose};
+use crate::error::{CommandError, SimError};
+use crate::object::{build_table, ObjectBody};
+use crate::robot::{ColliderRole, Robot, OWN_URDF};
+use crate::scene::SceneConfig;
+use crate::sensing::Sensing;
+
+/// The simulated robot and its surroundings.
+pub struct SimWorld {
+    physics: PhysicsWorld,
+    robot: Robot,
+    object: ObjectBody,
+    roles: Vec<ColliderRole>,
+    sensing: Sensing,
+    scene: SceneConfig,
+    dt_s: f64,
+    sim_time_s: f64,
+    rejected_commands: u64,
+}
+
+impl std::fmt::Debug for SimWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimWorld")
+            .field("scene", &self.scene.name)
+            .field("dt_s", &self.dt_s)
+            .field("sim_time_s", &self.sim_time_s)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SimWorld {
+    /// The scene with the project's own robot model (`rt/model/h1_2_bimanual.urdf`).
+    pub fn new(scene: SceneConfig) -> Result<Self, SimError> {
+        Self::with_urdf(scene, OWN_URDF)
+    }
+
+    /// The scene with the robot model from `urdf_text`.
+    pub fn with_urdf(scene: SceneConfig, urdf_text: &str) -> Result<Self, SimError> {
+        scene.validate()?;
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, scene.physics.gravity_z_mps2 as f32);
+        let dt_s = 1.0 / scene.physics.rate_hz;
+        physics.integration_parameters.dt = dt_s as f32;
+        physics.integration_parameters.num_solver_iterations = scene.physics.solver_iterations;
+        // Recycled contact pairs keep the contact points of their last full update (up to 5 cm
+        // old); the taxels need where the contact is now.
+        physics.integration_parameters.contact_recycling = false;
+        // One Coulomb cone per contact point (multibody contacts always use it; the finger
+        // bodies should grip the same way).
+        physics.integration_parameters.friction_model = rapier3d::dynamics::FrictionModel::Coulomb;
+        let mut roles = Vec::new();
+        let robot = Robot::build(
+            &mut physics,
+            urdf_text,
+            &scene.robot,
+            &scene.initial_joint_positions,
+            &mut roles,
+        )?;
+        build_table(&mut physics, &scene.table, &mut roles);
+        let object = ObjectBody::build(&mut physics, &scene.object, &scene.table, &mut roles)?;
+        let sensing = Sensing::new(roles.len());
+        let world = SimWorld {
+            physics,
+            robot,
+            object,
+            roles,
+            sensing,
+            scene,
+            dt_s,
+            sim_time_s: 0.0,
+            rejected_commands: 0,
+        };
+        Ok(world)
+    }
+
+    /// The scene this world was built from.
+    pub fn scene(&self) -> &SceneConfig {
+        &self.scene
+    }
+
+    /// Length of one physics step, s.
+    pub fn physics_dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// Physics steps per second.
+    pub fn physics_rate_hz(&self) -> f64 {
+        1.0 / self.dt_s
+    }
+
+    /// Simulated time since the start, s.
+    pub fn sim_time_s(&self) -> f64 {
+        self.sim_time_s
+    }
+
+    /// Commands rejected so far.
+    pub fn rejected_commands(&self) -> u64 {
+        self.rejected_commands
+    }
+
+    /// Takes the targets of a command. A non-finite or out-of-limit target, or an unknown mode,
+    /// rejects the whole command and the previous targets stay in force. `Hold` is tracked like
+    /// `Position`: it carries the executor's last safe command.
+    pub fn apply_command(&mut self, command: &JointCommand) -> Result<(), CommandError> {
+        if CommandMode::from_u32(command.mode).is_none() {
+            self.rejected_commands += 1;
+            return Err(CommandError::UnknownMode(command.mode));
+        }
+        self.set_targets(&command.position_rad)
+    }
+
+    /// Sets the 26 servo targets directly (tests, scripted motion); validated like a command.
+    pub fn set_targets(&mut self, targets_rad: &[f64; DOF]) -> Result<(), CommandError> {
+        if let Err(error) = check_positions("command", targets_rad, 0.0) {
+            self.rejected_commands += 1;
+            return Err(error.into());
+        }
+        for (channel, target) in self.robot.channels.iter_mut().zip(targets_rad) {
+            channel.target_rad = *target;
+        }
+        Ok(())
+    }
+
+    /// The servo targets in force.
+    pub fn targets(&self) -> [f64; DOF] {
+        std::array::from_fn(|i| self.robot.channels[i].target_rad)
+    }
+
+    /// Runs the physics steps of one control period of `period_s` (a whole number of steps).
+    pub fn step_period(&mut self, period_s: f64) -> Result<(), SimError> {
+        let steps = (period_s / self.dt_s).round();
+        if !(period_s.is_finite() && steps >= 1.0 && (steps * self.dt_s - period_s).abs() < 1e-9) {
+            return Err(SimError::BadPeriod {
+                period_s,
+                dt_s: self.dt_s,
+            });
+        }
+        let steps = steps as usize;
+        self.robot.plan_period(period_s);
+        for step in 0..steps {
+            self.robot.advance_setpoints(self.dt_s);
+            self.robot.write_motors(&mut self.physics);
+            self.physics.step();
+            self.sensing
+                .accumulate(&self.physics, &self.roles, &self.robot, step + 1 == steps);
+        }
+        self.sensing.finish_period(period_s);
+        self.sim_time_s += period_s;
+        Ok(())
+    }
+
+    /// Measured positions of the 26 joints, rad.
+    pub fn joint_positions(&self) -> [f64; DOF] {
+        std::array::from_fn(|i| {
+            self.robot
+                .joint_state(&self.physics, self.robot.channels[i].joint)
+                .0
+        })
+    }
+
+    /// Writes measured positions, velocities and servo torques. Leaves the header alone.
+    pub fn fill_joint_state(&self, out: &mut JointState) {
+        for i in 0..DOF {
+            let index = self.robot.channels[i].joint;
+            let (q, dq) = self.robot.joint_state(&self.physics, index);
+            out.position_rad[i] = q;
+            out.velocity_rad_s[i] = dq;
+            out.effort_nm[i] = self.robot.joints[index].torque_nm(q, dq);
+        }
+    }
+
+    /// Writes the actuator forces and taxels of the last period. Leaves the header alone.
+    pub fn fill_hand_sense(&self, out: &mut HandSense) {
+        out.force_n = self.sensing.force_n;
+        out.tactile = *self.sensing.taxels;
+    }
+
+    /// Writes the object's ground truth. Leaves the header alone.
+    pub fn fill_object_truth(&self, out: &mut ObjectTruth) {
+        out.object_in_torso = to_wire_pose(&self.object_in_torso());
+        out.initial_object_in_torso = to_wire_pose(&self.object.initial_pose);
+        let v = self.object_linear_velocity_mps();
+        out.linear_velocity_mps = [v.x, v.y, v.z];
+        out.table_top_z_m = self.scene.table.top_z_m;
+        out.sim_time_s = self.sim_time_s;
+        out.object_on_table = u32::from(self.sensing.object_on_table);
+        out.robot_contacts = self.sensing.robot_contacts;
+        out.object_extent_m = self.scene.object.shape.extent_m();
+        out.object_mass_kg = self.scene.object.mass_kg;
+        out.object_kind = self.scene.object.shape.wire_kind();
+        out.reserved = 0;
+    }
+
+    /// Object pose in the torso frame (its frame is the centre of its bounding box).
+    pub fn object_in_torso(&self) -> Isometry3<f64> {
+        self.physics
+            .bodies
+            .get(self.object.body)
+            .map(|b| from_pose(b.position()))
+            .unwrap_or(self.object.initial_pose)
+    }
+
+    /// Object pose at the start.
+    pub fn initial_object_in_torso(&self) -> Isometry3<f64> {
+        self.object.initial_pose
+    }
+
+    /// Object linear velocity (of its body frame origin), m/s.
+    pub fn object_linear_velocity_mps(&self) -> Vector3<f64> {
+        self.physics
+            .bodies
+            .get(self.object.body)
+            .map(|b| from_vector(b.velocity_at_point(b.position().translation)))
+            .unwrap_or_else(Vector3::zeros)
+    }
+
+    /// Palm frame of one hand in the torso frame (see `bdg_rt::model::palm_in_hand_base`).
+    pub fn palm_in_torso(&self, side: Side) -> Isometry3<f64> {
+        let body = self.robot.bodies[self.robot.hand_base_body[side.index()]].handle;
+        let body_pose = self
+            .physics
+            .bodies
+            .get(body)
+            .map(|b| from_pose(b.position()))
+            .unwrap_or_else(Isometry3::identity);
+        body_pose
+            * self.robot.hand_base_in_body[side.index()]
+            * bdg_rt::model::palm_in_hand_base(side)
+    }
+
+    /// Actuator forces of the last period, `[left, right]` × hardware order, N.
+    pub fn hand_force_n(&self) -> [[f64; HAND_DOF]; 2] {
+        self.sensing.force_n
+    }
+
+    /// Normal contact force on each palm (hand base body and palm pad, not the fingers) over the
+    /// last period, `[left, right]`, N: what the squeeze presses with.
+    pub fn palm_force_n(&self) -> [f64; 2] {
+        self.sensing.palm_force_n
+    }
+
+    /// Taxels of one hand from the last period, raw, laid out as [`shm_schema::PADS`].
+    pub fn taxels(&self, side: Side) -> &[u16; TAXELS_PER_HAND] {
+        &self.sensing.taxels[side.index()]
+    }
+
+    /// Robot colliders touching the object at the end of the last period.
+    pub fn robot_contacts(&self) -> u32 {
+        self.sensing.robot_contacts
+    }
+
+    /// Whether the object touched the table at the end of the last period.
+    pub fn object_on_table(&self) -> bool {
+        self.sensing.object_on_table
+    }
+
+    /// Number of robot colliders (every link box and pad of the model).
+    pub fn robot_collider_count(&self) -> usize {
+        self.robot.collider_count
+    }
+}
