@@ -2,7 +2,7 @@
 //! (the physics runs in the simulator's own tests and in the workspace integration tests).
 
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation, StageSwitches};
-use bdg_rt::grasp::{analytic_grasp, palm_on_face, HugTarget};
+use bdg_rt::grasp::{analytic_grasp, palm_on_face, HugShape, HugTarget};
 use bdg_rt::model::{arm_q, RobotModel};
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -78,9 +78,9 @@ impl FakeRobot {
 
 fn hug_target() -> HugTarget {
     HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.15),
+        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
         half_width_m: 0.2,
-        clearance_m: 0.01,
+        half_height_m: 0.125,
     }
 }
 
@@ -172,7 +172,7 @@ impl Rig {
 
 fn goal() -> [f64; DOF] {
     let model = RobotModel::own().expect("own model");
-    analytic_grasp(&model, &hug_target()).expect("the hug is reachable")
+    analytic_grasp(&model, &hug_target(), &HugShape::default()).expect("the hug is reachable")
 }
 
 #[test]
@@ -444,7 +444,7 @@ fn palm_on_face_poses_are_what_the_goal_reaches() {
     let goal = goal();
     for side in Side::BOTH {
         let reached = model.arm(side).palm_pose(&arm_q(side, &goal));
-        let wanted = palm_on_face(side, &hug_target());
+        let wanted = palm_on_face(side, &hug_target(), &HugShape::default());
         assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
     }
 }

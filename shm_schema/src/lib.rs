@@ -9,6 +9,7 @@
 
 pub mod layout;
 pub mod messages;
+pub mod ports;
 pub mod services;
 pub mod tactile;
 pub mod validate;

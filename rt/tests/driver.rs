@@ -1,0 +1,625 @@
+//! Behaviour of the real-time driver: absolute deadlines, the overrun policy, no busy waiting,
+//! the timing statistics, the cycle wiring and the configuration file. Short periods; the tests
+//! assert behaviour, not latency figures.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use bdg_rt::driver::{
+    drive, pool_served_on_this_thread, pool_stats, sleep_for, use_pool_on_this_thread, Control,
+    CycleRunner, Histogram, LatenessStats, LoopExit, Pacing, PeriodicTimer, RtAllocator,
+    RtFileConfig, RtPorts, RtSetup, RtStatusFields,
+};
+use bdg_rt::executor::{CommandOut, Observation};
+use shm_schema::ports::{open_node, Publisher, Subscriber};
+use shm_schema::{
+    monotonic_now_ns, source, CommandMode, ExecutorState, ExecutorStatus, Header, JointCommand,
+    JointState, ServiceNames, Zeroable,
+};
+
+const PERIOD: Duration = Duration::from_millis(5);
+const PERIOD_NS: u64 = 5_000_000;
+
+/// CPU time this thread has used, ns.
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid timespec, clock id exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn unique_names(test: &str) -> ServiceNames {
+    let prefix = format!(
+        "test-driver-{test}-{}-{}",
+        std::process::id(),
+        monotonic_now_ns() % 1_000_000_000
+    );
+    ServiceNames::new(&prefix).expect("valid prefix")
+}
+
+#[test]
+fn deadlines_stay_on_the_absolute_grid_despite_late_work() {
+    let first = monotonic_now_ns() + PERIOD_NS;
+    let mut timer = PeriodicTimer::starting_at(first, PERIOD);
+    for k in 0..20u64 {
+        let wake = timer.wait_next();
+        assert_eq!(
+            wake.deadline_ns,
+            first + k * PERIOD_NS,
+            "wake {k} is on the grid"
+        );
+        assert!(wake.woke_ns >= wake.deadline_ns, "never early");
+        assert_eq!(
+            wake.lateness_ns,
+            wake.woke_ns as i64 - wake.deadline_ns as i64
+        );
+        if wake.missed_periods > 0 {
+            // A loaded machine: skipping is allowed, drifting is not; re-anchor the check.
+            return;
+        }
+        // Work taking part of a period must not push the next deadline.
+        sleep_for(Duration::from_millis(2));
+    }
+}
+
+#[test]
+fn an_overrun_skips_the_missed_deadlines_and_counts_them() {
+    let mut timer = PeriodicTimer::new(PERIOD);
+    let first = timer.wait_next();
+    let mut stats = LatenessStats::new();
+    stats.record_wake(&first);
+
+    // Stall for 3.4 periods, as a VM stall or a long cycle would.
+    sleep_for(Duration::from_micros(17_000));
+    let late = timer.wait_next();
+    assert_eq!(
+        late.deadline_ns,
+        first.deadline_ns + PERIOD_NS,
+        "served the next deadline"
+    );
+    let late_ns = late.woke_ns - late.deadline_ns;
+    assert_eq!(late.missed_periods, late_ns / PERIOD_NS);
+    assert!(late.missed_periods >= 2, "{late:?}");
+    stats.record_wake(&late);
+
+    // No burst of catch-up cycles: the next deadline is the first one still in the future.
+    let next = timer.next_deadline_ns();
+    assert_eq!(
+        next,
+        late.deadline_ns + (late.missed_periods + 1) * PERIOD_NS
+    );
+    assert!(next > late.woke_ns);
+    assert!(next - late.woke_ns <= PERIOD_NS);
+    let after = timer.wait_next();
+    assert_eq!(after.deadline_ns, next);
+    assert_eq!((after.deadline_ns - first.deadline_ns) % PERIOD_NS, 0);
+    stats.record_wake(&after);
+
+    assert_eq!(
+        stats.deadline_misses(),
+        first.missed_periods + late.missed_periods + after.missed_periods
+    );
+    let mut status = ExecutorStatus::zeroed();
+    stats.fill_status(&mut status);
+    assert_eq!(status.deadline_misses, stats.deadline_misses());
+    assert!(status.worst_lateness_ns >= late_ns as i64);
+}
+
+#[test]
+fn the_timer_sleeps_instead_of_spinning() {
+    let mut timer = PeriodicTimer::new(PERIOD);
+    let cpu_before = thread_cpu_ns();
+    let wall_before = monotonic_now_ns();
+    for _ in 0..20 {
+        timer.wait_next();
+    }
+    let wall_ns = monotonic_now_ns() - wall_before;
+    let cpu_ns = thread_cpu_ns() - cpu_before;
+    assert!(wall_ns >= 19 * PERIOD_NS, "{wall_ns}");
+    assert!(
+        cpu_ns < wall_ns / 10,
+        "used {cpu_ns} ns of CPU in {wall_ns} ns: busy waiting"
+    );
+}
+
+#[test]
+fn lock_step_waits_block_with_a_timeout_and_run_no_cycle_without_an_event() {
+    let names = unique_names("lockstep-timeout");
+    let node = open_node("driver-test-lockstep").expect("node");
+    let ports = RtPorts::open(&node, &names, true).expect("ports");
+    let mut runner = CycleRunner::new(ports, Echo::default(), RtStatusFields::default());
+    let mut pacing = Pacing::lock_step(&node, &names, Duration::from_millis(20)).expect("wait");
+    static STOP: AtomicBool = AtomicBool::new(false);
+    let stopper = std::thread::spawn(|| {
+        std::thread::sleep(Duration::from_millis(150));
+        STOP.store(true, Ordering::SeqCst);
+    });
+    let cpu_before = thread_cpu_ns();
+    let exit = drive(&mut runner, &mut pacing, &STOP, None);
+    let cpu_ns = thread_cpu_ns() - cpu_before;
+    stopper.join().expect("stopper");
+
+    assert_eq!(exit, LoopExit::Stopped);
+    assert_eq!(runner.counters().cycles, 0, "no event, no cycle");
+    let timeouts = runner.counters().lock_step_timeouts;
+    assert!(
+        (3..=10).contains(&timeouts),
+        "{timeouts} timeouts of 20 ms in 150 ms"
+    );
+    assert!(
+        cpu_ns < 30_000_000,
+        "used {cpu_ns} ns of CPU waiting: busy waiting"
+    );
+}
+
+/// Stand-in controller: commands the measured positions back (valid once a state arrived).
+#[derive(Default)]
+struct Echo {
+    steps: u64,
+}
+
+impl Control for Echo {
+    fn step(&mut self, observation: &Observation) -> CommandOut {
+        self.steps += 1;
+        let state = observation.joint_state;
+        CommandOut {
+            position_rad: state.map_or([0.0; shm_schema::DOF], |s| s.position_rad),
+            mode: CommandMode::Position,
+            state: ExecutorState::Idle,
+            state_seq: state.map_or(0, |s| s.header.seq),
+            valid: state.is_some(),
+        }
+    }
+
+    fn fill_status(&self, status: &mut ExecutorStatus) {
+        status.cycle = self.steps;
+        status.state = ExecutorState::Idle as u32;
+    }
+}
+
+#[test]
+fn a_cycle_publishes_the_command_for_the_newest_state_and_a_status() {
+    let names = unique_names("cycle");
+    let node = open_node("driver-test-cycle").expect("node");
+    let ports = RtPorts::open(&node, &names, false).expect("ports");
+    let rt = RtStatusFields {
+        rt_priority: 80,
+        cpu_core: 1,
+        memory_locked: 1,
+    };
+    let mut runner = CycleRunner::new(ports, Echo::default(), rt);
+    let robot_state = Publisher::<JointState>::for_topic(&node, &names).expect("publisher");
+    let commands = Subscriber::<JointCommand>::for_topic(&node, &names).expect("subscriber");
+    let statuses = Subscriber::<ExecutorStatus>::for_topic(&node, &names).expect("subscriber");
+    let mut command = JointCommand::zeroed();
+    let mut status = ExecutorStatus::zeroed();
+
+    // Before any state: nothing commanded, but the status goes out.
+    let outcome = runner.run_once(monotonic_now_ns());
+    assert!(!outcome.published_command);
+    assert!(!commands.latest_into(&mut command).expect("receive"));
+    assert!(statuses.latest_into(&mut status).expect("receive"));
+    assert_eq!(status.header.source, source::EXECUTOR);
+    assert_eq!(
+        (status.rt_priority, status.cpu_core, status.memory_locked),
+        (80, 1, 1)
+    );
+    assert_eq!(status.lock_step, 0);
+
+    // Three states arrive between cycles: the command answers the newest.
+    for seq in 1..=3u64 {
+        robot_state
+            .publish_in_place(|state| {
+                state.header = Header::now(seq, source::SIMULATOR);
+                state.position_rad[0] = seq as f64 * 0.1;
+            })
+            .expect("publish");
+    }
+    let outcome = runner.run_once(monotonic_now_ns());
+    assert!(outcome.published_command);
+    assert!(commands.latest_into(&mut command).expect("receive"));
+    assert_eq!(command.state_seq, 3);
+    assert_eq!(command.position_rad[0], 3.0 * 0.1);
+    assert_eq!(command.header.seq, 1);
+    assert_eq!(command.header.source, source::EXECUTOR);
+    assert_eq!(command.mode, CommandMode::Position as u32);
+
+    // No new state: the controller still sees the persistent copy.
+    runner.run_once(monotonic_now_ns());
+    assert!(commands.latest_into(&mut command).expect("receive"));
+    assert_eq!((command.header.seq, command.state_seq), (2, 3));
+    assert!(statuses.latest_into(&mut status).expect("receive"));
+    assert_eq!(status.header.seq, 3);
+    assert_eq!(status.cycle, 3, "the controller's part is filled");
+    assert!(status.worst_cycle_compute_ns > 0);
+    assert_eq!(runner.counters().joint_states_received, 1);
+    assert_eq!(runner.counters().commands_published, 2);
+    assert_eq!(runner.counters().port_errors, 0);
+}
+
+#[test]
+fn percentiles_of_uniform_data_are_within_a_bucket_and_never_optimistic() {
+    let mut histogram = Histogram::new();
+    for value in 1..=100_000i64 {
+        histogram.record(value);
+    }
+    for (q, truth) in [(0.5, 50_000.0), (0.99, 99_000.0), (0.999, 99_900.0)] {
+        let estimate = histogram.quantile_ns(q).expect("not empty") as f64;
+        assert!(estimate >= truth, "p{q}: {estimate} < {truth}");
+        assert!(
+            estimate <= truth * (1.0 + 1.0 / 16.0),
+            "p{q}: {estimate} vs {truth}"
+        );
+    }
+    assert_eq!(histogram.quantile_ns(1.0), Some(100_000));
+    assert_eq!(Histogram::new().quantile_ns(0.5), None);
+}
+
+#[test]
+fn a_rare_long_stall_shows_in_the_worst_and_the_tail_not_the_median() {
+    let mut stats = LatenessStats::new();
+    for _ in 0..9_980 {
+        stats.record_lateness(50_000, 0);
+    }
+    for _ in 0..20 {
+        // 130 ms VM stalls at a 20 ms period: 6 skipped deadlines each.
+        stats.record_lateness(130_000_000, 6);
+    }
+    stats.record_compute(200_000);
+    stats.record_compute(900_000);
+    let summary = stats.summary();
+    assert_eq!(summary.wakes, 10_000);
+    assert_eq!(summary.deadline_misses, 120);
+    assert_eq!(summary.worst_lateness_ns, 130_000_000);
+    assert!((50_000..=53_125).contains(&summary.p50_lateness_ns));
+    assert!((50_000..=53_125).contains(&summary.p99_lateness_ns));
+    assert!(summary.p999_lateness_ns >= 130_000_000 * 15 / 16);
+    assert_eq!(
+        summary.mean_lateness_ns,
+        (9_980 * 50_000 + 20 * 130_000_000) / 10_000
+    );
+    assert_eq!(summary.worst_compute_ns, 900_000);
+    let mut status = ExecutorStatus::zeroed();
+    stats.fill_status(&mut status);
+    assert_eq!(status.worst_cycle_compute_ns, 900_000);
+    assert_eq!(status.last_lateness_ns, 130_000_000);
+    assert_eq!(status.mean_lateness_ns, summary.mean_lateness_ns);
+}
+
+#[test]
+fn impossible_rt_requests_warn_and_carry_on() {
+    let report = RtSetup::NONE.apply();
+    assert!(report.warnings.is_empty());
+    assert_eq!(report.status_fields(), RtStatusFields::default());
+
+    let report = RtSetup {
+        core: Some(100_000),
+        fifo_priority: Some(1_000),
+        lock_memory: false,
+        prefault_stack_bytes: 256 * 1024,
+    }
+    .apply();
+    assert_eq!(report.pinned_core, None);
+    assert_eq!(report.fifo_priority, None);
+    assert_eq!(report.warnings.len(), 2, "{:?}", report.warnings);
+    assert!(report.warnings[0].contains("100000"));
+    assert!(report.warnings[1].contains("1000"));
+    assert_eq!(report.prefaulted_stack_bytes, 256 * 1024);
+}
+
+#[test]
+fn the_shipped_stack_config_gives_bdg_rt_its_tables() {
+    let text = include_str!("../../config/bdg.toml");
+    let config = RtFileConfig::from_toml_str(text, "config/bdg.toml").expect("valid");
+    assert_eq!(config.rt.fifo_priority, 80);
+    assert!(config.rt.lock_memory);
+    assert_eq!(config.executor.contact_force_n, 2.9);
+    let setup = config.rt.setup();
+    assert_eq!(setup.fifo_priority, Some(80));
+
+    let defaults = RtFileConfig::from_toml_str("", "empty").expect("all defaults");
+    assert_eq!(defaults, RtFileConfig::default());
+
+    let err = RtFileConfig::from_toml_str("[rt]\nfifo_prio = 80\n", "typo.toml")
+        .expect_err("unknown key");
+    assert!(err.to_string().contains("typo.toml"), "{err}");
+}
+
+/// The pool is process-wide: its tests run one at a time.
+static POOL_TESTS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn pool_test_guard() -> std::sync::MutexGuard<'static, ()> {
+    POOL_TESTS
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+#[test]
+fn small_blocks_come_from_the_pool_and_may_be_freed_by_any_thread() {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    let _guard = pool_test_guard();
+    let allocator = RtAllocator::new(System);
+    let layout = Layout::from_size_align(48, 8).expect("layout");
+
+    // Threads that did not opt in never touch the pool.
+    let before = pool_stats();
+    // SAFETY: valid non-zero layout; freed below with the same layout.
+    let ptr = unsafe { allocator.alloc(layout) };
+    assert_eq!(pool_stats().served, before.served);
+    unsafe { allocator.dealloc(ptr, layout) };
+
+    use_pool_on_this_thread(true);
+    let served_here = pool_served_on_this_thread();
+    let ptr = unsafe { allocator.alloc(layout) };
+    assert!(!ptr.is_null());
+    assert_eq!(ptr as usize % 8, 0);
+    assert_eq!(pool_served_on_this_thread(), served_here + 1);
+    assert_eq!(pool_stats().in_use, before.in_use + 1);
+    unsafe { ptr.write_bytes(0xAB, 48) };
+    let address = ptr as usize;
+    std::thread::spawn(move || {
+        let ptr = address as *mut u8;
+        // SAFETY: the block is ours, allocated above with `layout`.
+        unsafe {
+            assert_eq!(*ptr.add(47), 0xAB);
+            RtAllocator::new(System).dealloc(ptr, layout);
+        }
+    })
+    .join()
+    .expect("freeing thread");
+    assert_eq!(pool_stats().in_use, before.in_use);
+    use_pool_on_this_thread(false);
+}
+
+#[test]
+fn an_empty_pool_falls_back_to_the_system_allocator() {
+    use bdg_rt::driver::alloc::POOL_BLOCKS;
+    use std::alloc::{GlobalAlloc, Layout, System};
+    let _guard = pool_test_guard();
+    let allocator = RtAllocator::new(System);
+    let layout = Layout::from_size_align(128, 64).expect("layout");
+    use_pool_on_this_thread(true);
+    let before = pool_stats();
+    let free = POOL_BLOCKS - before.in_use as usize;
+    // SAFETY: valid layouts; every block is freed below with its layout.
+    let blocks: Vec<*mut u8> = (0..free + 3)
+        .map(|_| unsafe { allocator.alloc(layout) })
+        .collect();
+    let after = pool_stats();
+    assert_eq!(after.exhausted, before.exhausted + 3);
+    assert_eq!(after.in_use, POOL_BLOCKS as u64);
+    assert!(blocks
+        .iter()
+        .all(|block| !block.is_null() && (*block as usize) & 63 == 0));
+    let mut unique = blocks.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!(unique.len(), blocks.len(), "no block handed out twice");
+    for block in blocks {
+        unsafe { allocator.dealloc(block, layout) };
+    }
+    assert_eq!(pool_stats().in_use, before.in_use);
+    // Too big or too aligned: straight to the system allocator.
+    let big = Layout::from_size_align(129, 8).expect("layout");
+    let ptr = unsafe { allocator.alloc(big) };
+    assert_eq!(pool_stats().served, after.served);
+    unsafe { allocator.dealloc(ptr, big) };
+    use_pool_on_this_thread(false);
+}
+
+#[test]
+fn growing_a_pool_block_moves_it_out_with_its_content() {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    let _guard = pool_test_guard();
+    let allocator = RtAllocator::new(System);
+    let layout = Layout::from_size_align(100, 8).expect("layout");
+    use_pool_on_this_thread(true);
+    let before = pool_stats().in_use;
+    // SAFETY: valid layouts, each pointer used with the layout it currently has.
+    unsafe {
+        let ptr = allocator.alloc(layout);
+        for i in 0..100 {
+            *ptr.add(i) = i as u8;
+        }
+        let same = allocator.realloc(ptr, layout, 120);
+        assert_eq!(same, ptr, "still fits its block");
+        let moved = allocator.realloc(same, Layout::from_size_align(120, 8).expect("l"), 4000);
+        assert_ne!(moved, ptr);
+        assert!((0..100).all(|i| *moved.add(i) == i as u8));
+        assert_eq!(pool_stats().in_use, before);
+        allocator.dealloc(moved, Layout::from_size_align(4000, 8).expect("layout"));
+    }
+    use_pool_on_this_thread(false);
+}
+
+#[test]
+fn two_threads_hammering_the_pool_never_share_a_block() {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    let _guard = pool_test_guard();
+    let before = pool_stats().in_use;
+    let workers: Vec<_> = (0..2u8)
+        .map(|id| {
+            std::thread::spawn(move || {
+                use_pool_on_this_thread(true);
+                let allocator = RtAllocator::new(System);
+                let layout = Layout::from_size_align(64, 8).expect("layout");
+                let mut held: Vec<(*mut u8, u8)> = Vec::with_capacity(16);
+                for round in 0..50_000u32 {
+                    let mark = id.wrapping_mul(100).wrapping_add(round as u8);
+                    // SAFETY: valid layout; every block is checked and freed with it.
+                    let ptr = unsafe { allocator.alloc(layout) };
+                    unsafe { ptr.write_bytes(mark, 64) };
+                    held.push((ptr, mark));
+                    if held.len() == 16 || round & 3 == 0 {
+                        for (ptr, mark) in held.drain(..) {
+                            unsafe {
+                                assert!((0..64).all(|i| *ptr.add(i) == mark), "block shared");
+                                allocator.dealloc(ptr, layout);
+                            }
+                        }
+                    }
+                }
+                for (ptr, _) in held {
+                    unsafe { allocator.dealloc(ptr, layout) };
+                }
+            })
+        })
+        .collect();
+    for worker in workers {
+        worker.join().expect("worker");
+    }
+    assert_eq!(pool_stats().in_use, before);
+}
+
+/// A bdg-rt child that is killed (and reaped) if the test fails before it ends.
+struct Child(Option<std::process::Child>);
+
+impl Child {
+    fn spawn(command: &mut std::process::Command) -> Self {
+        Child(Some(
+            command
+                .stdout(std::process::Stdio::piped())
+                .spawn()
+                .expect("start bdg-rt"),
+        ))
+    }
+
+    fn id(&self) -> u32 {
+        self.0.as_ref().map_or(0, std::process::Child::id)
+    }
+
+    fn has_exited(&mut self) -> bool {
+        self.0
+            .as_mut()
+            .is_some_and(|child| matches!(child.try_wait(), Ok(Some(_))))
+    }
+
+    fn finish(mut self) -> std::process::Output {
+        self.0
+            .take()
+            .expect("running")
+            .wait_with_output()
+            .expect("bdg-rt ends")
+    }
+}
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.0.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// A config that asks for nothing real-time, so tests never run SCHED_FIFO.
+fn quiet_config(test: &str) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!("bdg-rt-{test}-{}.toml", std::process::id()));
+    std::fs::write(&path, "[rt]\nfifo_priority = 0\nlock_memory = false\n").expect("write");
+    path
+}
+
+#[test]
+fn bdg_rt_answers_every_lock_step_state_and_exits_after_max_cycles() {
+    use shm_schema::ports::{EventQos, Listener, Notifier};
+    let names = unique_names("bin-lockstep");
+    let config = quiet_config("lockstep");
+    let node = open_node("driver-test-bin-robot").expect("node");
+    let state = Publisher::<JointState>::for_topic(&node, &names).expect("publisher");
+    let sense = Publisher::<shm_schema::HandSense>::for_topic(&node, &names).expect("publisher");
+    let state_ready =
+        Notifier::create(&node, &names.robot_state_event(), &EventQos::LOCK_STEP).expect("n");
+    let command_ready =
+        Listener::create(&node, &names.command_event(), &EventQos::LOCK_STEP).expect("l");
+    let commands = Subscriber::<JointCommand>::for_topic(&node, &names).expect("subscriber");
+
+    let mut child = Child::spawn(
+        std::process::Command::new(env!("CARGO_BIN_EXE_bdg-rt"))
+            .args(["--lock-step", "--max-cycles", "30", "--prefix"])
+            .arg(names.prefix())
+            .arg("--config")
+            .arg(&config),
+    );
+
+    // Hand-shakes until bdg-rt has run its 30 cycles. A state published before bdg-rt's
+    // subscribers exist, or a notification before its listener does, is lost (no history),
+    // so an unanswered step is simply published and notified again, as the simulator does.
+    let started = std::time::Instant::now();
+    let mut command = JointCommand::zeroed();
+    let mut answered = 0;
+    'steps: for seq in 1..=40u64 {
+        loop {
+            if child.has_exited() {
+                break 'steps;
+            }
+            state
+                .publish_in_place(|s| s.header = Header::now(seq, source::SIMULATOR))
+                .expect("publish");
+            sense
+                .publish_in_place(|s| s.header = Header::now(seq, source::SIMULATOR))
+                .expect("publish");
+            let listeners = state_ready.notify().expect("notify");
+            let wait = Duration::from_millis(if listeners == 0 { 10 } else { 500 });
+            if command_ready.wait_timeout(wait).expect("wait") > 0
+                && commands.latest_into(&mut command).expect("receive")
+            {
+                break;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(30),
+                "bdg-rt never answered"
+            );
+        }
+        assert_eq!(command.state_seq, seq, "the answer is for this state");
+        assert_eq!(command.header.source, source::EXECUTOR);
+        answered += 1;
+    }
+    let output = child.finish();
+    let _ = std::fs::remove_file(&config);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}");
+    // Every cycle but those before the first state arrived answered its state.
+    assert!(
+        (25..=30).contains(&answered),
+        "{answered} answers: {stdout}"
+    );
+    assert!(stdout.contains("max cycles: 30 cycles"), "{stdout}");
+}
+
+#[test]
+fn bdg_rt_leaves_its_loop_on_sigterm_and_exits_cleanly() {
+    let names = unique_names("bin-sigterm");
+    let config = quiet_config("sigterm");
+    let child = Child::spawn(
+        std::process::Command::new(env!("CARGO_BIN_EXE_bdg-rt"))
+            .args(["--prefix", names.prefix()])
+            .arg("--config")
+            .arg(&config),
+    );
+    let node = open_node("driver-test-bin-status").expect("node");
+    let statuses = Subscriber::<ExecutorStatus>::for_topic(&node, &names).expect("subscriber");
+    let mut status = ExecutorStatus::zeroed();
+    let started = std::time::Instant::now();
+    while !statuses.latest_into(&mut status).expect("receive") || status.cycle < 5 {
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "no status from bdg-rt"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(status.lock_step, 0);
+    // SAFETY: plain kill(2) of our own child.
+    assert_eq!(
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) },
+        0
+    );
+    let output = child.finish();
+    let _ = std::fs::remove_file(&config);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(output.status.success(), "{stdout}");
+    assert!(stdout.starts_with("bdg-rt: stopped: "), "{stdout}");
+    assert_eq!(stdout.lines().count(), 1, "one line: {stdout}");
+}
