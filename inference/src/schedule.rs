@@ -164,7 +164,10 @@ mod tests {
 
     #[test]
     fn bad_schedules_are_errors() {
-        assert_eq!(NoiseSchedule::linear(0, 1e-4, 0.02), Err(ScheduleError::NoSteps(0)));
+        assert_eq!(
+            NoiseSchedule::linear(0, 1e-4, 0.02),
+            Err(ScheduleError::NoSteps(0))
+        );
         assert!(NoiseSchedule::linear(10, 0.0, 0.02).is_err());
         assert!(NoiseSchedule::linear(10, 0.03, 0.02).is_err());
         assert!(NoiseSchedule::linear(10, 1e-4, f64::NAN).is_err());

@@ -15,7 +15,11 @@ fn main() -> anyhow::Result<()> {
     let arm = model.arm(Side::Left);
     let palm = arm.palm_pose(&q);
     let poses = arm.link_poses(&q);
-    println!("palm at {:.3?}, normal {:.3?}", palm.translation.vector.as_slice(), arm.palm_normal(&q).as_slice());
+    println!(
+        "palm at {:.3?}, normal {:.3?}",
+        palm.translation.vector.as_slice(),
+        arm.palm_normal(&q).as_slice()
+    );
     for (index, pose) in poses.iter().enumerate() {
         println!("link {index}: {:.3?}", pose.translation.vector.as_slice());
     }

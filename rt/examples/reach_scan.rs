@@ -20,11 +20,13 @@ fn main() -> anyhow::Result<()> {
                 half_width_m,
                 half_height_m: 0.125,
             };
-            row.push(if analytic_grasp(&model, &target, &HugShape::default()).is_ok() {
-                '#'
-            } else {
-                '.'
-            });
+            row.push(
+                if analytic_grasp(&model, &target, &HugShape::default()).is_ok() {
+                    '#'
+                } else {
+                    '.'
+                },
+            );
         }
         println!("{row}   (x from 0.20 to 0.55)");
     }

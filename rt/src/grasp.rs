@@ -106,7 +106,7 @@ fn hug_seed(side: Side) -> [f64; ARM_JOINTS] {
     [
         -0.97,
         0.82 * mirror,
-        -1.0 * mirror,
+        -mirror,
         -0.26,
         -2.0 * mirror,
         0.4 * mirror,
@@ -199,9 +199,7 @@ mod tests {
         let shape = HugShape::default();
         let goal = analytic_grasp(&model, &default_box(), &shape).expect("reachable");
         for side in Side::BOTH {
-            let reached = model
-                .arm(side)
-                .palm_pose(&crate::model::arm_q(side, &goal));
+            let reached = model.arm(side).palm_pose(&crate::model::arm_q(side, &goal));
             let wanted = palm_on_face(side, &default_box(), &shape);
             assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
         }

@@ -271,9 +271,9 @@ fn stale_state_faults_within_two_cycles() {
         None,
     );
     assert_eq!(held_after.position_rad, second.position_rad);
-    for index in 0..DOF {
-        let step = (second.position_rad[index] - held[index]).abs();
-        assert!(step <= rig.executor.envelope().max_step_rad()[index] * 2.0 + 1e-12);
+    let max_step = rig.executor.envelope().max_step_rad();
+    for ((now, before), bound) in second.position_rad.iter().zip(held.iter()).zip(max_step) {
+        assert!((now - before).abs() <= bound * 2.0 + 1e-12);
     }
     // A re-arm with fresh state returns to Idle.
     let rearm = OperatorCommand {

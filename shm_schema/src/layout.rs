@@ -38,7 +38,14 @@ pub mod hand {
     /// Thumb rotation (opposition).
     pub const THUMB_ROTATION: usize = 5;
     /// Human-readable names in that order.
-    pub const NAMES: [&str; 6] = ["little", "ring", "middle", "index", "thumb_bend", "thumb_rotation"];
+    pub const NAMES: [&str; 6] = [
+        "little",
+        "ring",
+        "middle",
+        "index",
+        "thumb_bend",
+        "thumb_rotation",
+    ];
 }
 
 /// Which arm or hand.
@@ -208,7 +215,10 @@ mod tests {
     fn every_limit_is_a_nonempty_finite_interval() {
         for (name, limit) in JOINT_NAMES.iter().zip(JOINT_LIMITS.iter()) {
             assert!(limit.lower_rad < limit.upper_rad, "{name}");
-            assert!(limit.velocity_rad_s > 0.0 && limit.effort_nm > 0.0, "{name}");
+            assert!(
+                limit.velocity_rad_s > 0.0 && limit.effort_nm > 0.0,
+                "{name}"
+            );
         }
         assert_eq!(joint_index("right_thumb_1_joint"), Some(25));
         assert_eq!(joint_index("no_such_joint"), None);

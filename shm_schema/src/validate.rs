@@ -204,10 +204,7 @@ pub fn validate_goal(joints_rad: &[f64; DOF]) -> Result<(), ValidationError> {
 
 /// A measured joint state: finite everywhere, positions within limits widened by
 /// `tolerance_rad` (servos overshoot a little; the hardware reports slightly past its stops).
-pub fn validate_joint_state(
-    state: &JointState,
-    tolerance_rad: f64,
-) -> Result<(), ValidationError> {
+pub fn validate_joint_state(state: &JointState, tolerance_rad: f64) -> Result<(), ValidationError> {
     check_positions("position", &state.position_rad, tolerance_rad)?;
     check_finite("velocity", &state.velocity_rad_s)?;
     check_finite("effort", &state.effort_nm)
@@ -229,11 +226,7 @@ pub fn validate_hand_sense(sense: &HandSense) -> Result<(), ValidationError> {
     }
     for (hand, taxels) in sense.tactile.iter().enumerate() {
         debug_assert_eq!(taxels.len(), TAXELS_PER_HAND);
-        if let Some((taxel, &value)) = taxels
-            .iter()
-            .enumerate()
-            .find(|(_, &v)| v > TAXEL_MAX_RAW)
-        {
+        if let Some((taxel, &value)) = taxels.iter().enumerate().find(|(_, &v)| v > TAXEL_MAX_RAW) {
             return Err(ValidationError::TaxelOutOfRange {
                 hand,
                 taxel,
@@ -349,13 +342,21 @@ mod tests {
         sense.force_n[1][3] = f64::NAN;
         assert!(matches!(
             validate_hand_sense(&sense),
-            Err(ValidationError::ForceOutOfRange { hand: 1, actuator: 3, .. })
+            Err(ValidationError::ForceOutOfRange {
+                hand: 1,
+                actuator: 3,
+                ..
+            })
         ));
         sense.force_n[1][3] = 1.0;
         sense.tactile[0][17] = 5000;
         assert!(matches!(
             validate_hand_sense(&sense),
-            Err(ValidationError::TaxelOutOfRange { hand: 0, taxel: 17, .. })
+            Err(ValidationError::TaxelOutOfRange {
+                hand: 0,
+                taxel: 17,
+                ..
+            })
         ));
     }
 

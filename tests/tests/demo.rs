@@ -12,7 +12,9 @@ use bdg_tests::{binary, repo_root, run_with_deadline, unique_prefix};
 static ONE_DEMO_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 fn demo(tag: &str, extra: &[&str]) -> (i32, String) {
-    let _guard = ONE_DEMO_AT_A_TIME.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let _guard = ONE_DEMO_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     let config = repo_root().join("config/bdg.toml");
     let mut command = Command::new(binary("bdg"));
     command

@@ -7,7 +7,6 @@ use anyhow::{Context, Result};
 use bdg_rt::executor::ExecutorConfig;
 use serde::{Deserialize, Serialize};
 
-
 /// Where each process runs.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -49,8 +48,8 @@ impl StackConfig {
     pub fn rt_toml(&self) -> Result<String> {
         let mut table = toml::Table::new();
         table.insert("rt".into(), toml::Value::Table(self.rt.clone()));
-        let executor = toml::Value::try_from(self.executor)
-            .context("cannot write the executor config")?;
+        let executor =
+            toml::Value::try_from(self.executor).context("cannot write the executor config")?;
         table.insert("executor".into(), executor);
         toml::to_string(&table).context("cannot write the bdg-rt config")
     }

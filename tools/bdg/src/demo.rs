@@ -80,7 +80,10 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     apply_disabled(&mut config, &args.disable)?;
     config.executor.validate()?;
     let pid = std::process::id();
-    let prefix = args.prefix.clone().unwrap_or_else(|| format!("bdg-demo-{pid}"));
+    let prefix = args
+        .prefix
+        .clone()
+        .unwrap_or_else(|| format!("bdg-demo-{pid}"));
     let names = ServiceNames::new(&prefix).context("bad --prefix")?;
 
     let run_dir = std::env::temp_dir().join(format!("bdg-demo-{pid}"));
@@ -126,7 +129,11 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         sim_args.push("--lock-step".to_string());
         rt_args.push("--lock-step".to_string());
     }
-    let mode = if args.lock_step { "lock-step" } else { "real time" };
+    let mode = if args.lock_step {
+        "lock-step"
+    } else {
+        "real time"
+    };
     println!("bdg demo: starting bdg-sim and bdg-rt ({mode}, services under '{prefix}')");
     supervisor.spawn("bdg-sim", &sim_args)?;
     supervisor.spawn("bdg-rt", &rt_args)?;
@@ -194,14 +201,19 @@ fn supervise(
         }
         let state = ExecutorState::from_u32(status.state).unwrap_or(ExecutorState::Fault);
         if state != last_state && have_status {
-            println!("bdg demo: executor {} → {}", last_state.name(), state.name());
+            println!(
+                "bdg demo: executor {} → {}",
+                last_state.name(),
+                state.name()
+            );
             last_state = state;
         }
 
         if goal_sent_at.is_none() {
             if have_status && have_truth && status.cycle > 0 && state == ExecutorState::Idle {
                 let target = hug_target(&truth)?;
-                let goal = analytic_grasp(model, &target, &HugShape::default()).context("no analytic grasp")?;
+                let goal = analytic_grasp(model, &target, &HugShape::default())
+                    .context("no analytic grasp")?;
                 let mut set = GraspSet::zeroed();
                 set.header = Header::now(1, source::LAUNCHER);
                 set.count = 1;
@@ -219,7 +231,10 @@ fn supervise(
             }
         } else {
             if status.rejected_goals > 0 {
-                println!("bdg demo: FAILURE — executor rejected the goal: {}", status.last_rejection);
+                println!(
+                    "bdg demo: FAILURE — executor rejected the goal: {}",
+                    status.last_rejection
+                );
                 return Ok(ExitCode::from(1));
             }
             let verdict = judge.verdict();

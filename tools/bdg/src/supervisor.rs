@@ -82,7 +82,10 @@ impl Supervisor {
         }
         for managed in &mut self.children {
             if matches!(managed.child.try_wait(), Ok(None)) {
-                eprintln!("bdg: {} did not stop within {grace:?}; killing it", managed.name);
+                eprintln!(
+                    "bdg: {} did not stop within {grace:?}; killing it",
+                    managed.name
+                );
                 let _ = managed.child.kill();
             }
             let _ = managed.child.wait();

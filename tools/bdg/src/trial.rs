@@ -104,7 +104,8 @@ impl Judge {
     pub fn expired(&self) -> bool {
         match self.start_time_s {
             Some(start) => {
-                self.succeeded_at_s.is_none() && self.last_time_s - start > self.criterion.deadline_s
+                self.succeeded_at_s.is_none()
+                    && self.last_time_s - start > self.criterion.deadline_s
             }
             None => false,
         }
