@@ -53,13 +53,32 @@ fn main() -> anyhow::Result<()> {
         if out.state != last_state || cycle % 10 == 0 {
             let measured: Vec<f64> = Side::BOTH
                 .iter()
-                .map(|s| model.arm(*s).palm_pose(&arm_q(*s, &state.position_rad)).translation.vector.y)
+                .map(|s| {
+                    model
+                        .arm(*s)
+                        .palm_pose(&arm_q(*s, &state.position_rad))
+                        .translation
+                        .vector
+                        .y
+                })
                 .collect();
             let commanded: Vec<f64> = Side::BOTH
                 .iter()
-                .map(|s| model.arm(*s).palm_pose(&arm_q(*s, &out.position_rad)).translation.vector.y)
+                .map(|s| {
+                    model
+                        .arm(*s)
+                        .palm_pose(&arm_q(*s, &out.position_rad))
+                        .translation
+                        .vector
+                        .y
+                })
                 .collect();
-            let palm_z = model.arm(Side::Left).palm_pose(&arm_q(Side::Left, &state.position_rad)).translation.vector.z;
+            let palm_z = model
+                .arm(Side::Left)
+                .palm_pose(&arm_q(Side::Left, &state.position_rad))
+                .translation
+                .vector
+                .z;
             println!(
                 "{cycle:4} {:12} x {:.3} palm y meas {:+.3} {:+.3} cmd {:+.3} {:+.3} z {:.3} | force L {:?} | palm N {:.1} {:.1} | obj z {:.3}",
                 out.state.name(), model.arm(Side::Right).palm_pose(&arm_q(Side::Right, &state.position_rad)).translation.vector.x, measured[0], measured[1], commanded[0], commanded[1], palm_z,
