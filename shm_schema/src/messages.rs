@@ -397,7 +397,8 @@ pub struct ExecutorStatus {
     pub goal_candidate: u32,
     /// Bit set of the stages enabled by configuration (bit = state as u32).
     pub enabled_stages: u32,
-    /// Wake-ups later than one period (wall-clock driver only).
+    /// Periods missed: a wake-up more than one period late counts every period it skipped
+    /// (a 130 ms stall at 50 Hz is 6), wall-clock driver only.
     pub deadline_misses: u64,
     /// Lateness of the last wake-up past its absolute deadline, ns.
     pub last_lateness_ns: i64,

@@ -100,6 +100,8 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
             .context("cannot install the Ctrl-C handler")?;
     }
 
+    // iceoryx2 formats its own warnings (e.g. "no config file, defaults used"): only errors.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let node = open_node(&format!("bdg-launcher-{pid}"))?;
     let status_sub = Subscriber::<ExecutorStatus>::for_topic(&node, &names)?;
     let truth_sub = Subscriber::<ObjectTruth>::for_topic(&node, &names)?;
