@@ -488,6 +488,8 @@ pub enum CloudStatus {
     MaskTooSmall = 4,
     /// The frame was older than allowed.
     StaleFrame = 5,
+    /// The camera pose was not finite or its rotation not a unit quaternion.
+    BadCameraPose = 6,
 }
 
 /// The segmented, downsampled partial cloud of the object, in the torso frame.
