@@ -125,6 +125,7 @@ pub struct Executor {
 
     command_rad: [f64; DOF],
     command_valid: bool,
+    fault_target_rad: [f64; DOF],
     idle_target_rad: [f64; DOF],
 
     goal_seq: u64,
@@ -166,6 +167,7 @@ impl Executor {
             digit_max_taxel: [[0; 5]; 2],
             command_rad: [0.0; DOF],
             command_valid: false,
+            fault_target_rad: [0.0; DOF],
             idle_target_rad: [0.0; DOF],
             goal_seq: 0,
             goal_candidate: 0,
@@ -306,11 +308,10 @@ impl Executor {
             ExecutorState::FingerClose => self.run_finger_close(),
             ExecutorState::Lift => self.run_lift(),
             ExecutorState::Hold => self.run_hold(),
-            ExecutorState::Done | ExecutorState::Fault => self.command_rad,
+            ExecutorState::Done => self.command_rad,
+            ExecutorState::Fault => self.fault_target_rad,
         };
-        if self.state != ExecutorState::Fault {
-            self.command_rad = self.envelope.apply(&self.command_rad, &desired);
-        }
+        self.command_rad = self.envelope.apply(&self.command_rad, &desired);
         self.output(true)
     }
 
@@ -558,10 +559,23 @@ impl Executor {
         }
     }
 
+    /// Enter Fault. The arms hold the last safe command; after a force over the ceiling the
+    /// fingers also back off to open (one bounded step per cycle), so neither the hand nor the
+    /// object keeps being crushed.
     fn enter_fault(&mut self, reason: Reason) {
         self.fault = reason;
         self.state = ExecutorState::Fault;
         self.state_entered_cycle = self.cycle;
+        self.fault_target_rad = self.command_rad;
+        if reason.code() == ReasonCode::ForceCeiling {
+            for side in Side::BOTH {
+                let hand = side.hand();
+                // The five closing actuators; the thumb rotation stays where it is.
+                for value in &mut self.fault_target_rad[hand.start..hand.end - 1] {
+                    *value = 0.0;
+                }
+            }
+        }
     }
 
     /// The stage after `state` among those enabled.
