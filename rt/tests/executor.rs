@@ -1,98 +1,18 @@
 //! Behaviour of the executor state machine against a simple kinematic stand-in for the robot
 //! (the physics runs in the simulator's own tests and in the workspace integration tests).
 
+mod common;
+
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation, StageSwitches};
 use bdg_rt::grasp::{analytic_grasp, palm_on_face, HugShape, HugTarget};
 use bdg_rt::model::{arm_q, RobotModel};
+use common::{goal, grasp_set, hug_target, FakeRobot};
 use nalgebra::Vector3;
 use proptest::prelude::*;
 use shm_schema::{
     grasp_flags, CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, JointState,
     OperatorCommand, OperatorCommandKind, ReasonCode, Side, Zeroable, DOF, JOINT_LIMITS,
 };
-
-/// Kinematic robot: joints move toward the command at a fixed rate; an arm whose commanded
-/// palm would enter the slab |y| < wall_half_width_m stays where it is (the object blocks it);
-/// a finger past `contact_angle_rad` feels a force growing with the overshoot.
-struct FakeRobot {
-    model: RobotModel,
-    position_rad: [f64; DOF],
-    seq: u64,
-    wall_half_width_m: Option<f64>,
-    contact_angle_rad: f64,
-    stuck_finger: Option<usize>,
-}
-
-impl FakeRobot {
-    fn new(model: &RobotModel) -> Self {
-        FakeRobot {
-            model: model.clone(),
-            position_rad: [0.0; DOF],
-            seq: 0,
-            wall_half_width_m: None,
-            contact_angle_rad: 0.6,
-            stuck_finger: None,
-        }
-    }
-
-    fn follow(&mut self, command: &CommandOut) {
-        if !command.valid {
-            return;
-        }
-        for side in Side::BOTH {
-            let arm = self.model.arm(side);
-            let palm = arm.palm_pose(&arm_q(side, &command.position_rad));
-            let blocked = self
-                .wall_half_width_m
-                .is_some_and(|half_width| palm.translation.vector.y.abs() < half_width);
-            if !blocked {
-                for index in side.arm() {
-                    self.position_rad[index] = command.position_rad[index];
-                }
-            }
-            for index in side.hand() {
-                if Some(index) != self.stuck_finger {
-                    self.position_rad[index] = command.position_rad[index];
-                }
-            }
-        }
-    }
-
-    fn state(&mut self) -> (JointState, HandSense) {
-        self.seq += 1;
-        let mut state = JointState::zeroed();
-        state.header.seq = self.seq;
-        state.position_rad = self.position_rad;
-        let mut sense = HandSense::zeroed();
-        sense.header.seq = self.seq;
-        for side in Side::BOTH {
-            for actuator in 0..5 {
-                let angle = self.position_rad[side.hand().start + actuator];
-                sense.force_n[side.index()][actuator] =
-                    (20.0 * (angle - self.contact_angle_rad)).max(0.0);
-            }
-        }
-        (state, sense)
-    }
-}
-
-fn hug_target() -> HugTarget {
-    HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: 0.2,
-        half_height_m: 0.125,
-    }
-}
-
-fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
-    let mut set = GraspSet::zeroed();
-    set.header.seq = seq;
-    set.count = 1;
-    set.candidates[0].joints_rad = *goal;
-    set.candidates[0].flags = grasp_flags::VALID;
-    set.candidates[0].score = 1.0;
-    set
-}
 
 struct Rig {
     executor: Executor,
@@ -168,11 +88,6 @@ impl Rig {
         self.executor.fill_status(&mut status);
         status
     }
-}
-
-fn goal() -> [f64; DOF] {
-    let model = RobotModel::own().expect("own model");
-    analytic_grasp(&model, &hug_target(), &HugShape::default()).expect("the hug is reachable")
 }
 
 #[test]
