@@ -4,14 +4,13 @@
 mod common;
 
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation, StageSwitches};
-use bdg_rt::grasp::{analytic_grasp, palm_on_face, HugShape, HugTarget};
+use bdg_rt::grasp::{palm_on_face, HugShape};
 use bdg_rt::model::{arm_q, RobotModel};
 use common::{goal, grasp_set, hug_target, FakeRobot};
-use nalgebra::Vector3;
 use proptest::prelude::*;
 use shm_schema::{
-    grasp_flags, CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, JointState,
-    OperatorCommand, OperatorCommandKind, ReasonCode, Side, Zeroable, DOF, JOINT_LIMITS,
+    CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, JointState, OperatorCommand,
+    OperatorCommandKind, ReasonCode, Side, Zeroable, DOF, JOINT_LIMITS,
 };
 
 struct Rig {
