@@ -13,8 +13,10 @@
 //! substeps by default: about 2 ms of CPU per period in free motion, 3.5 ms holding a box).
 //! [`SimWorld::apply_command`] validates and takes a `JointCommand`; the `fill_*` methods write
 //! `JointState` (measured q, dq and the servo torque), `HandSense` (contact forces per actuator,
-//! taxels: see [`sensing`]) and `ObjectTruth`. Everything is deterministic for a given scene and
-//! command sequence.
+//! taxels: see [`sensing`]) and `ObjectTruth`. [`SimWorld::render_camera`] ray-casts the head
+//! camera's `RgbdFrame` (see [`camera`]: about 6 ms per 640×480 frame on one core) and keeps the
+//! ground-truth object mask. Everything is deterministic for a given scene and command sequence
+//! (the depth noise for a given seed and frame count).
 //!
 //! ```no_run
 //! use bdg_sim::{SceneConfig, SimWorld};
@@ -26,6 +28,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod camera;
 mod convert;
 pub mod error;
 mod object;
@@ -34,6 +37,7 @@ pub mod scene;
 pub mod sensing;
 mod world;
 
+pub use camera::{CameraConfig, CameraStats};
 pub use error::{CommandError, SimError};
 pub use robot::OWN_URDF;
 pub use scene::{

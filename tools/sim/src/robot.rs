@@ -196,6 +196,8 @@ pub(crate) struct Robot {
     pub pads: Vec<PadPlacement>,
     /// Number of robot colliders.
     pub collider_count: usize,
+    /// Where every URDF link ended up (sensor frames such as `camera_link` included).
+    placements: HashMap<String, Placement>,
 }
 
 /// Where a URDF link ended up.
@@ -469,6 +471,7 @@ impl Robot {
             hand_base_in_body,
             pads,
             collider_count,
+            placements,
         };
         robot.set_initial_coordinates(world);
         Ok(robot)
@@ -509,6 +512,14 @@ impl Robot {
                 mb.update_rigid_bodies(&mut world.bodies, true);
             }
         }
+    }
+
+    /// The body link `name` rides on (index into [`Self::bodies`]) and the link's frame in that
+    /// body's frame; None for a link the URDF does not have.
+    pub fn link_in_body(&self, name: &str) -> Option<(usize, Isometry3<f64>)> {
+        self.placements
+            .get(name)
+            .map(|place| (place.body, place.link_in_body))
     }
 
     /// Measured position (rad) and velocity (rad/s) of joint `index` of [`Self::joints`].

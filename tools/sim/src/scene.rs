@@ -14,13 +14,15 @@
 //! height_m = 0.26
 //! ```
 //!
-//! All poses are in the torso frame (`torso_link`: x forward, y left, z up).
+//! All poses are in the torso frame (`torso_link`: x forward, y left, z up). The `[camera]`
+//! section sets the head camera ([`CameraConfig`]: intrinsics, mount, noise, colours).
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use shm_schema::{check_positions, DOF};
 
+use crate::camera::CameraConfig;
 use crate::error::SimError;
 
 /// Everything that defines one trial's world.
@@ -39,6 +41,8 @@ pub struct SceneConfig {
     pub physics: PhysicsConfig,
     /// Servo gains, limits, masses and frictions of the robot.
     pub robot: RobotConfig,
+    /// The head RGB-D camera.
+    pub camera: CameraConfig,
 }
 
 /// A static box whose top face is the support surface.
@@ -197,6 +201,7 @@ impl Default for SceneConfig {
             initial_joint_positions: HANGING_POSE,
             physics: PhysicsConfig::default(),
             robot: RobotConfig::default(),
+            camera: CameraConfig::default(),
         }
     }
 }
@@ -383,6 +388,7 @@ impl SceneConfig {
         non_negative("robot.finger_armature_kg_m2", r.finger_armature_kg_m2)?;
         non_negative("robot.hand_friction", r.hand_friction)?;
         non_negative("robot.arm_friction", r.arm_friction)?;
+        self.camera.validate()?;
         Ok(())
     }
 }

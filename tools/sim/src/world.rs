@@ -5,10 +5,11 @@ use nalgebra::{Isometry3, Vector3};
 use rapier3d::math::Vector;
 use rapier3d::prelude::PhysicsWorld;
 use shm_schema::{
-    check_positions, CommandMode, HandSense, JointCommand, JointState, ObjectTruth, Side, DOF,
-    HAND_DOF, TAXELS_PER_HAND,
+    check_positions, CommandMode, HandSense, Intrinsics, JointCommand, JointState, ObjectTruth,
+    RgbdFrame, Side, DOF, HAND_DOF, TAXELS_PER_HAND,
 };
 
+use crate::camera::{CameraStats, HeadCamera};
 use crate::convert::{from_pose, from_vector, to_wire_pose};
 use crate::error::{CommandError, SimError};
 use crate::object::{build_table, ObjectBody};
@@ -23,6 +24,7 @@ pub struct SimWorld {
     object: ObjectBody,
     roles: Vec<ColliderRole>,
     sensing: Sensing,
+    camera: HeadCamera,
     scene: SceneConfig,
     dt_s: f64,
     sim_time_s: f64,
@@ -70,12 +72,20 @@ impl SimWorld {
         build_table(&mut physics, &scene.table, &mut roles);
         let object = ObjectBody::build(&mut physics, &scene.object, &scene.table, &mut roles)?;
         let sensing = Sensing::new(roles.len());
+        let mount = &scene.camera.mount_link;
+        let (mount_body, link_in_body) = robot.link_in_body(mount).ok_or_else(|| {
+            SimError::Model(format!(
+                "no link named {mount} for the head camera (camera.mount_link)"
+            ))
+        })?;
+        let camera = HeadCamera::new(&scene.camera, mount_body, link_in_body)?;
         let world = SimWorld {
             physics,
             robot,
             object,
             roles,
             sensing,
+            camera,
             scene,
             dt_s,
             sim_time_s: 0.0,
@@ -265,8 +275,88 @@ impl SimWorld {
         self.sensing.object_on_table
     }
 
+    /// Renders the head camera's view of the world now into `frame`: image size, intrinsics,
+    /// `camera_in_torso`, RGB and depth (see [`crate::camera`]). Leaves the header alone. Keeps
+    /// the ground-truth mask and noise-free depth ([`Self::camera_object_mask`],
+    /// [`Self::camera_depth_truth_m`]). Allocates only on the first call.
+    pub fn render_camera(&mut self, frame: &mut RgbdFrame) -> CameraStats {
+        let camera_in_torso = self.camera_in_torso();
+        self.camera
+            .render(&self.physics, &self.roles, &camera_in_torso, frame)
+    }
+
+    /// The camera's optical frame (z forward, x right, y down) in the torso frame now.
+    pub fn camera_in_torso(&self) -> Isometry3<f64> {
+        let body = self.robot.bodies[self.camera.mount_body()].handle;
+        let body_pose = self
+            .physics
+            .bodies
+            .get(body)
+            .map(|b| from_pose(b.position()))
+            .unwrap_or_else(Isometry3::identity);
+        self.camera.optical_in_torso(&body_pose)
+    }
+
+    /// The camera's intrinsics.
+    pub fn camera_intrinsics(&self) -> Intrinsics {
+        self.camera.config().intrinsics()
+    }
+
+    /// Ground-truth object mask of the last rendered frame: pixels whose first hit is the
+    /// object, row-major (empty before the first frame).
+    pub fn camera_object_mask(&self) -> &[bool] {
+        self.camera.object_mask()
+    }
+
+    /// Noise-free optical z of each pixel's first hit in the last rendered frame, m, row-major;
+    /// infinite where the ray hit nothing (empty before the first frame).
+    pub fn camera_depth_truth_m(&self) -> &[f32] {
+        self.camera.depth_truth_m()
+    }
+
+    /// Frames rendered so far.
+    pub fn camera_frames_rendered(&self) -> u64 {
+        self.camera.frames_rendered()
+    }
+
     /// Number of robot colliders (every link box and pad of the model).
     pub fn robot_collider_count(&self) -> usize {
         self.robot.collider_count
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The camera casts against the colliders' own poses: they must be where their bodies are
+    /// at the end of a period, or a moving arm would be drawn one step behind.
+    #[test]
+    fn colliders_follow_their_bodies_by_the_end_of_a_period() {
+        let mut world = SimWorld::new(SceneConfig::default()).expect("builds");
+        let palm_before = world.palm_in_torso(Side::Left).translation.vector;
+        let mut targets = world.targets();
+        targets[0] = -0.6; // left shoulder pitch: swing the arm forward
+        world.set_targets(&targets).expect("within limits");
+        for _ in 0..5 {
+            world
+                .step_period(crate::CONTROL_PERIOD_S)
+                .expect("whole period");
+        }
+        let moved = (world.palm_in_torso(Side::Left).translation.vector - palm_before).norm();
+        assert!(moved > 0.01, "the arm moved {moved} m");
+        let mut checked = 0;
+        for (_, collider) in world.physics.colliders.iter() {
+            let (Some(parent), Some(local)) = (collider.parent(), collider.position_wrt_parent())
+            else {
+                continue;
+            };
+            let body = &world.physics.bodies[parent];
+            let expected = body.position() * local;
+            let error = (expected.translation - collider.position().translation).length();
+            assert!(error < 1e-6, "collider {error} m off its body");
+            checked += 1;
+        }
+        assert!(checked > 50, "{checked}");
     }
 }

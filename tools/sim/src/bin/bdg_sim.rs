@@ -1,7 +1,10 @@
 //! `bdg-sim`: the physics stand-in for the robot. Publishes `JointState`, `HandSense` and
 //! `ObjectTruth` every 20 ms period with one seq, notifies `robot_state_event`, and tracks the
 //! newest `JointCommand`, either on the wall clock (absolute 20 ms deadlines) or in lock-step with
-//! the executor (one period per command, as fast as both can go).
+//! the executor (one period per command, as fast as both can go). The head camera's `RgbdFrame`
+//! goes out at 15 Hz of simulated time (a phase accumulator over the 50 Hz periods: frames 3 or
+//! 4 periods apart), stamped like the `JointState` of the same physics instant, rendered only
+//! while the frame service has a subscriber.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -17,7 +20,8 @@ use shm_schema::ports::{
     open_node_with, EventQos, Ipc, Listener, Notifier, Publisher, SignalHandlingMode, Subscriber,
 };
 use shm_schema::{
-    source, HandSense, Header, JointCommand, JointState, ObjectTruth, ServiceNames, Zeroable,
+    source, HandSense, Header, JointCommand, JointState, ObjectTruth, RgbdFrame, ServiceNames,
+    Zeroable,
 };
 
 /// The H1-2 + RH56DFTP physics simulator of the bimanual grasp stack.
@@ -49,6 +53,79 @@ struct Args {
     /// Print the scene as TOML (a template to edit) and exit.
     #[arg(long)]
     print_scene: bool,
+    /// Do not open the camera service or render frames.
+    #[arg(long)]
+    no_camera: bool,
+    /// Camera frame rate in simulated time, Hz (1 to 50).
+    #[arg(long, value_name = "HZ", default_value_t = 15,
+          value_parser = clap::value_parser!(u32).range(1..=50))]
+    camera_hz: u32,
+}
+
+/// The control rate (50 Hz): the camera's phase accumulator counts in these units.
+const CONTROL_RATE_HZ: u32 = (1.0 / CONTROL_PERIOD_S + 0.5) as u32;
+
+/// The head camera's port and schedule.
+struct CameraPort {
+    publisher: Publisher<RgbdFrame>,
+    /// Phase accumulator: +`rate_hz` per period, a frame is due when it reaches
+    /// [`CONTROL_RATE_HZ`] (so frames average exactly `rate_hz`).
+    phase: u32,
+    rate_hz: u32,
+    /// Sequence number of the last frame sent.
+    seq: u64,
+}
+
+impl CameraPort {
+    fn open(node: &Node<Ipc>, names: &ServiceNames, rate_hz: u32) -> Result<Self> {
+        Ok(CameraPort {
+            publisher: Publisher::for_topic(node, names)?,
+            // Due at once: the first state gets a frame.
+            phase: CONTROL_RATE_HZ - rate_hz,
+            rate_hz,
+            seq: 0,
+        })
+    }
+
+    /// Called once per published state (of physics instant `stamp_ns`): renders and sends a
+    /// frame when one is due and someone subscribes. A failed send is counted, not fatal.
+    fn on_period(&mut self, world: &mut SimWorld, stamp_ns: u64, stats: &mut Stats) {
+        self.phase += self.rate_hz;
+        if self.phase < CONTROL_RATE_HZ {
+            return;
+        }
+        self.phase -= CONTROL_RATE_HZ;
+        if self.publisher.subscriber_count() == 0 {
+            stats.camera_frames_unwatched += 1;
+            return;
+        }
+        let seq = self.seq + 1;
+        let started = Instant::now();
+        let sent = self.publisher.publish_in_place(|frame| {
+            world.render_camera(frame);
+            frame.header = Header {
+                seq,
+                stamp_ns,
+                source: source::SIMULATOR,
+                reserved: 0,
+            };
+        });
+        let took = started.elapsed();
+        match sent {
+            Ok(()) => {
+                self.seq = seq;
+                stats.camera_frames += 1;
+                stats.camera_total += took;
+                stats.camera_worst = stats.camera_worst.max(took);
+            }
+            Err(error) => {
+                stats.camera_errors += 1;
+                if stats.camera_errors <= 10 {
+                    tracing::warn!("camera frame {seq} not sent: {error}");
+                }
+            }
+        }
+    }
 }
 
 /// The simulator's ports.
@@ -87,8 +164,8 @@ impl Ports {
         Ok(ports)
     }
 
-    /// Publishes the world's state as period `seq` and wakes the executor.
-    fn publish(&self, world: &SimWorld, seq: u64) -> Result<()> {
+    /// Publishes the world's state as period `seq` and wakes the executor. Returns the stamp.
+    fn publish(&self, world: &SimWorld, seq: u64) -> Result<u64> {
         let header = Header::now(seq, source::SIMULATOR);
         self.joint_state.publish_in_place(|state| {
             world.fill_joint_state(state);
@@ -103,7 +180,7 @@ impl Ports {
             truth.header = header;
         })?;
         self.state_ready.notify()?;
-        Ok(())
+        Ok(header.stamp_ns)
     }
 
     /// Number of processes listening for our state events: a lock-step executor.
@@ -140,6 +217,11 @@ struct Stats {
     missed_deadlines: u64,
     step_total: Duration,
     step_worst: Duration,
+    camera_frames: u64,
+    camera_frames_unwatched: u64,
+    camera_errors: u64,
+    camera_total: Duration,
+    camera_worst: Duration,
 }
 
 /// Takes the newest command, if any, into the world. Returns the command's `state_seq`.
@@ -214,6 +296,7 @@ fn wait_for_executor(ports: &Ports, stop: &AtomicBool) -> Result<bool> {
 
 fn run_lock_step(
     ports: &Ports,
+    camera: &mut Option<CameraPort>,
     world: &mut SimWorld,
     args: &Args,
     stop: &AtomicBool,
@@ -229,7 +312,10 @@ fn run_lock_step(
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
     listener.try_drain()?;
-    ports.publish(world, seq)?;
+    let stamp_ns = ports.publish(world, seq)?;
+    if let Some(camera) = camera.as_mut() {
+        camera.on_period(world, stamp_ns, stats);
+    }
     loop {
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
             return Ok(());
@@ -268,7 +354,11 @@ fn run_lock_step(
         seq += 1;
         // Wake-ups that arrive late belong to an old state.
         listener.try_drain()?;
-        ports.publish(world, seq)?;
+        let stamp_ns = ports.publish(world, seq)?;
+        // Rendered while the executor works on the state just sent.
+        if let Some(camera) = camera.as_mut() {
+            camera.on_period(world, stamp_ns, stats);
+        }
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
                 print_truth(world, seq);
@@ -279,6 +369,7 @@ fn run_lock_step(
 
 fn run_real_time(
     ports: &Ports,
+    camera: &mut Option<CameraPort>,
     world: &mut SimWorld,
     args: &Args,
     stop: &AtomicBool,
@@ -286,7 +377,10 @@ fn run_real_time(
 ) -> Result<()> {
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
-    ports.publish(world, seq)?;
+    let stamp_ns = ports.publish(world, seq)?;
+    if let Some(camera) = camera.as_mut() {
+        camera.on_period(world, stamp_ns, stats);
+    }
     let mut timer = PeriodicTimer::new(Duration::from_secs_f64(CONTROL_PERIOD_S));
     loop {
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
@@ -297,7 +391,11 @@ fn run_real_time(
         take_newest_command(ports, world, &mut command, stats)?;
         step(world, stats)?;
         seq += 1;
-        ports.publish(world, seq)?;
+        let stamp_ns = ports.publish(world, seq)?;
+        // After the state is out, so the frame never delays it.
+        if let Some(camera) = camera.as_mut() {
+            camera.on_period(world, stamp_ns, stats);
+        }
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
                 print_truth(world, seq);
@@ -345,9 +443,14 @@ fn main() -> Result<()> {
     let stop = install_stop_handler().context("cannot install the SIGINT/SIGTERM handler")?;
     let mut world = SimWorld::new(scene).context("cannot build the simulated world")?;
     let ports = Ports::open(names, args.lock_step)?;
+    let mut camera = if args.no_camera {
+        None
+    } else {
+        Some(CameraPort::open(&ports.node, &ports.names, args.camera_hz)?)
+    };
     eprintln!(
         "bdg-sim: scene '{}', {}, physics {:.0} Hz × {} solver substeps, period {:.0} ms, \
-         services under '{}'",
+         camera {}, services under '{}'",
         world.scene().name,
         if args.lock_step {
             format!("lock-step (timeout {} ms)", args.lock_step_timeout_ms)
@@ -357,15 +460,20 @@ fn main() -> Result<()> {
         world.physics_rate_hz(),
         world.scene().physics.solver_iterations,
         CONTROL_PERIOD_S * 1e3,
+        if camera.is_some() {
+            format!("{} Hz when subscribed", args.camera_hz)
+        } else {
+            "off".to_owned()
+        },
         ports.names.prefix(),
     );
 
     let mut stats = Stats::default();
     let started = Instant::now();
     let result = if args.lock_step {
-        run_lock_step(&ports, &mut world, &args, stop, &mut stats)
+        run_lock_step(&ports, &mut camera, &mut world, &args, stop, &mut stats)
     } else {
-        run_real_time(&ports, &mut world, &args, stop, &mut stats)
+        run_real_time(&ports, &mut camera, &mut world, &args, stop, &mut stats)
     };
     let mean_ms = if stats.periods > 0 {
         stats.step_total.as_secs_f64() * 1e3 / stats.periods as f64
@@ -387,5 +495,21 @@ fn main() -> Result<()> {
         stats.answers_without_command,
         stats.missed_deadlines,
     );
+    if camera.is_some() {
+        let mean_ms = if stats.camera_frames > 0 {
+            stats.camera_total.as_secs_f64() * 1e3 / stats.camera_frames as f64
+        } else {
+            0.0
+        };
+        eprintln!(
+            "bdg-sim: camera {} frames sent (render + send {:.2} ms mean, {:.2} ms worst), {} due \
+             without a subscriber, {} failed",
+            stats.camera_frames,
+            mean_ms,
+            stats.camera_worst.as_secs_f64() * 1e3,
+            stats.camera_frames_unwatched,
+            stats.camera_errors,
+        );
+    }
     result
 }
