@@ -492,6 +492,24 @@ pub enum CloudStatus {
     BadCameraPose = 6,
 }
 
+impl CloudStatus {
+    /// Decode the wire value.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        use CloudStatus::*;
+        [
+            Valid,
+            NoObject,
+            AllDepthInvalid,
+            BadIntrinsics,
+            MaskTooSmall,
+            StaleFrame,
+            BadCameraPose,
+        ]
+        .get(value as usize)
+        .copied()
+    }
+}
+
 /// The segmented, downsampled partial cloud of the object, in the torso frame.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]

@@ -15,6 +15,8 @@ pub struct LaunchSection {
     pub sim_core: Option<usize>,
     /// Core the executor is pinned to.
     pub rt_core: Option<usize>,
+    /// Core the perception process is pinned to.
+    pub perception_core: Option<usize>,
 }
 
 /// The whole file.
@@ -27,6 +29,8 @@ pub struct StackConfig {
     pub rt: toml::Table,
     /// Executor parameters, checked here and passed through.
     pub executor: ExecutorConfig,
+    /// Perception parameters, checked here; bdg-perception reads the same file.
+    pub perception: bdg_perception::PerceptionConfig,
 }
 
 impl StackConfig {
@@ -41,6 +45,7 @@ impl StackConfig {
     pub fn parse(text: &str) -> Result<Self> {
         let config: StackConfig = toml::from_str(text).context("malformed config")?;
         config.executor.validate()?;
+        config.perception.validate()?;
         Ok(config)
     }
 

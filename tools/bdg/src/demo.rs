@@ -12,8 +12,8 @@ use bdg_rt::model::RobotModel;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shm_schema::ports::{open_node, Publisher, Subscriber};
 use shm_schema::{
-    grasp_flags, source, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectTruth,
-    ServiceNames, Zeroable,
+    grasp_flags, source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header,
+    ObjectCloud, ObjectTruth, ServiceNames, Zeroable,
 };
 
 use crate::config::StackConfig;
@@ -106,6 +106,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     let status_sub = Subscriber::<ExecutorStatus>::for_topic(&node, &names)?;
     let truth_sub = Subscriber::<ObjectTruth>::for_topic(&node, &names)?;
     let grasp_pub = Publisher::<GraspSet>::for_topic(&node, &names)?;
+    let cloud_sub = Subscriber::<ObjectCloud>::for_topic(&node, &names)?;
 
     let mut supervisor = Supervisor::default();
     let mut sim_args = vec!["--prefix".to_string(), prefix.clone()];
@@ -139,6 +140,18 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     println!("bdg demo: starting bdg-sim and bdg-rt ({mode}, services under '{prefix}')");
     supervisor.spawn("bdg-sim", &sim_args)?;
     supervisor.spawn("bdg-rt", &rt_args)?;
+    if args.perception {
+        let mut perception_args = vec![
+            "--prefix".to_string(),
+            prefix.clone(),
+            "--config".to_string(),
+            args.config.display().to_string(),
+        ];
+        if let Some(core) = config.launch.perception_core {
+            perception_args.extend(["--core".to_string(), core.to_string()]);
+        }
+        supervisor.spawn("bdg-perception", &perception_args)?;
+    }
 
     let model = match &args.urdf {
         Some(path) => RobotModel::from_urdf_path(path)?,
@@ -148,6 +161,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         &mut supervisor,
         &status_sub,
         &truth_sub,
+        &cloud_sub,
         &grasp_pub,
         &model,
         args,
@@ -162,6 +176,7 @@ fn supervise(
     supervisor: &mut Supervisor,
     status_sub: &Subscriber<ExecutorStatus>,
     truth_sub: &Subscriber<ObjectTruth>,
+    cloud_sub: &Subscriber<ObjectCloud>,
     grasp_pub: &Publisher<GraspSet>,
     model: &RobotModel,
     args: &DemoArgs,
@@ -177,6 +192,7 @@ fn supervise(
     let mut goal_sent_at: Option<Instant> = None;
     let mut last_state = ExecutorState::Idle;
     let mut done_at_sim_s: Option<f64> = None;
+    let mut cloud_reported = false;
     loop {
         if interrupted.load(Ordering::SeqCst) {
             println!("bdg demo: interrupted; stopping the processes");
@@ -197,6 +213,16 @@ fn supervise(
             return Ok(ExitCode::from(1));
         }
         have_status |= status_sub.latest_into(&mut status)?;
+        if !cloud_reported {
+            if let Some(cloud) = cloud_sub.latest()? {
+                let status = CloudStatus::from_u32(cloud.status);
+                println!(
+                    "bdg demo: perception sees the object: {} points from {} mask pixels of frame {} ({:?})",
+                    cloud.count, cloud.mask_pixels, cloud.frame_seq, status
+                );
+                cloud_reported = true;
+            }
+        }
         while truth_sub.latest_into(&mut truth)? {
             have_truth = true;
             judge.observe(&truth);

@@ -3,8 +3,10 @@
 //! analytic bimanual grasp of the object on the table, and judges the lift from the
 //! simulator's ground truth.
 
+mod bench;
 mod config;
 mod demo;
+mod perceive;
 mod supervisor;
 mod trial;
 
@@ -25,6 +27,14 @@ struct Cli {
 enum Commands {
     /// Run one grasp trial on the built-in simulator and print the result.
     Demo(DemoArgs),
+    /// Render one head-camera frame of a scene, segment it, and write the mask (PNG) and the
+    /// object cloud (PLY) for a person to look at.
+    Perceive(perceive::PerceiveArgs),
+    /// Measure IPC latency, loop lateness and cycle cost; write a Markdown report and PNGs.
+    Bench(bench::BenchArgs),
+    /// The other process of a bench measurement (started by `bdg bench` itself).
+    #[command(hide = true)]
+    BenchPeer(bench::BenchPeerArgs),
 }
 
 /// Options of `bdg demo`.
@@ -52,6 +62,10 @@ pub struct DemoArgs {
     /// Give up after this much wall-clock time, s.
     #[arg(long, default_value_t = 120.0)]
     pub wall_timeout_s: f64,
+    /// Also start bdg-perception and report the object cloud it sees (the scripted grasp
+    /// does not need it).
+    #[arg(long)]
+    pub perception: bool,
     /// Vendor URDF for bdg-rt instead of the project's own model.
     #[arg(long)]
     pub urdf: Option<PathBuf>,
@@ -61,6 +75,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Commands::Demo(args) => demo::run(&args),
+        Commands::Perceive(args) => perceive::run(&args),
+        Commands::Bench(args) => bench::run(&args),
+        Commands::BenchPeer(args) => bench::peer(&args),
     };
     match result {
         Ok(code) => code,
