@@ -19,10 +19,16 @@ const SECTIONS: [&str; 6] = [
 fn quick_bench_writes_a_report_with_every_section_and_both_figures() {
     let out = std::env::temp_dir().join(format!("bdg-bench-quick-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).expect("output folder");
+    // Progress and warnings go to a log, shown only when something fails.
+    let log_path = out.join("bench.log");
+    let log = std::fs::File::create(&log_path).expect("log file");
     let mut child = Command::new(env!("CARGO_BIN_EXE_bdg"))
         .args(["bench", "--quick", "--out"])
         .arg(&out)
         .stdin(Stdio::null())
+        .stdout(log.try_clone().expect("log file"))
+        .stderr(log)
         .spawn()
         .expect("bdg starts");
     let deadline = Instant::now() + Duration::from_secs(180);
@@ -33,12 +39,15 @@ fn quick_bench_writes_a_report_with_every_section_and_both_figures() {
         if Instant::now() > deadline {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("bdg bench --quick did not finish within 180 s");
+            let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+            panic!("bdg bench --quick did not finish within 180 s:\n{log}");
         }
         std::thread::sleep(Duration::from_millis(100));
     };
-    let report = std::fs::read_to_string(out.join("report.md")).expect("report.md written");
-    assert!(status.success(), "bdg bench failed:\n{report}");
+    let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let report = std::fs::read_to_string(out.join("report.md"))
+        .unwrap_or_else(|_| panic!("report.md written:\n{log}"));
+    assert!(status.success(), "bdg bench failed:\n{log}\n{report}");
 
     let mut from = 0;
     for section in SECTIONS {
