@@ -12,8 +12,8 @@ use bdg_rt::model::RobotModel;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shm_schema::ports::{open_node, Publisher, Subscriber};
 use shm_schema::{
-    grasp_flags, source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header,
-    ObjectCloud, ObjectTruth, ServiceNames, Zeroable,
+    grasp_flags, source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud,
+    ObjectTruth, ServiceNames, Zeroable,
 };
 
 use crate::config::StackConfig;
@@ -157,31 +157,35 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         Some(path) => RobotModel::from_urdf_path(path)?,
         None => RobotModel::own()?,
     };
-    let outcome = supervise(
-        &mut supervisor,
-        &status_sub,
-        &truth_sub,
-        &cloud_sub,
-        &grasp_pub,
-        &model,
-        args,
-        &interrupted,
-    );
+    let ports = LauncherPorts {
+        status: status_sub,
+        truth: truth_sub,
+        cloud: cloud_sub,
+        grasp: grasp_pub,
+    };
+    let outcome = supervise(&mut supervisor, &ports, &model, args, &interrupted);
     supervisor.shutdown(Duration::from_secs(3));
     let _ = std::fs::remove_dir_all(&run_dir);
     outcome
 }
 
+/// What the launcher reads and sends while a trial runs.
+struct LauncherPorts {
+    status: Subscriber<ExecutorStatus>,
+    truth: Subscriber<ObjectTruth>,
+    cloud: Subscriber<ObjectCloud>,
+    grasp: Publisher<GraspSet>,
+}
+
 fn supervise(
     supervisor: &mut Supervisor,
-    status_sub: &Subscriber<ExecutorStatus>,
-    truth_sub: &Subscriber<ObjectTruth>,
-    cloud_sub: &Subscriber<ObjectCloud>,
-    grasp_pub: &Publisher<GraspSet>,
+    ports: &LauncherPorts,
     model: &RobotModel,
     args: &DemoArgs,
     interrupted: &AtomicBool,
 ) -> Result<ExitCode> {
+    let (status_sub, truth_sub, cloud_sub, grasp_pub) =
+        (&ports.status, &ports.truth, &ports.cloud, &ports.grasp);
     let started = Instant::now();
     let wall_timeout = Duration::from_secs_f64(args.wall_timeout_s.max(1.0));
     let mut status = ExecutorStatus::zeroed();

@@ -60,9 +60,12 @@ fn sibling(out: &Path, suffix: &str) -> PathBuf {
 }
 
 fn write_png(path: &Path, color: png::ColorType, pixels: &[u8]) -> Result<()> {
-    let file =
-        File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut encoder = png::Encoder::new(BufWriter::new(file), IMAGE_WIDTH as u32, IMAGE_HEIGHT as u32);
+    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut encoder = png::Encoder::new(
+        BufWriter::new(file),
+        IMAGE_WIDTH as u32,
+        IMAGE_HEIGHT as u32,
+    );
     encoder.set_color(color);
     encoder.set_depth(png::BitDepth::Eight);
     let mut writer = encoder
@@ -75,12 +78,17 @@ fn write_png(path: &Path, color: png::ColorType, pixels: &[u8]) -> Result<()> {
 }
 
 fn write_ply(path: &Path, points: &[[f32; 3]]) -> Result<()> {
-    let file =
-        File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut out = BufWriter::new(file);
-    writeln!(out, "ply\nformat ascii 1.0\ncomment bdg perceive: object cloud, torso frame, metres")?;
+    writeln!(
+        out,
+        "ply\nformat ascii 1.0\ncomment bdg perceive: object cloud, torso frame, metres"
+    )?;
     writeln!(out, "element vertex {}", points.len())?;
-    writeln!(out, "property float x\nproperty float y\nproperty float z\nend_header")?;
+    writeln!(
+        out,
+        "property float x\nproperty float y\nproperty float z\nend_header"
+    )?;
     for [x, y, z] in points {
         writeln!(out, "{x} {y} {z}")?;
     }
@@ -110,7 +118,11 @@ pub fn run(args: &PerceiveArgs) -> Result<ExitCode> {
         world.camera_object_mask().to_vec(),
     )
     .context("the simulator's mask has the wrong size")?;
-    write_png(&sibling(&args.out, "_rgb.png"), png::ColorType::Rgb, &frame.rgb)?;
+    write_png(
+        &sibling(&args.out, "_rgb.png"),
+        png::ColorType::Rgb,
+        &frame.rgb,
+    )?;
     match perceive(frame, &config) {
         Ok(perceived) => {
             let mask_bytes: Vec<u8> = perceived
