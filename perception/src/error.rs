@@ -82,8 +82,9 @@ impl PerceptionError {
     /// the process; should it reach a frame it reads as `NoObject`.
     pub fn cloud_status(&self) -> CloudStatus {
         match self {
-            PerceptionError::BadImageSize { .. }
-            | PerceptionError::BadIntrinsics { .. } => CloudStatus::BadIntrinsics,
+            PerceptionError::BadImageSize { .. } | PerceptionError::BadIntrinsics { .. } => {
+                CloudStatus::BadIntrinsics
+            }
             PerceptionError::BadCameraPose { .. } => CloudStatus::BadCameraPose,
             PerceptionError::AllDepthInvalid { .. } => CloudStatus::AllDepthInvalid,
             PerceptionError::NoObject { .. } | PerceptionError::BadConfig { .. } => {

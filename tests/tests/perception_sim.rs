@@ -129,8 +129,10 @@ fn perception_segments_every_object_kind_in_five_placements_against_ground_truth
     let mut report = Vec::new();
     for (name, shape) in shapes() {
         for (index, &(x, y, yaw)) in PLACEMENTS.iter().enumerate() {
-            let mut scene = SceneConfig::default();
-            scene.name = format!("{name}-{index}");
+            let mut scene = SceneConfig {
+                name: format!("{name}-{index}"),
+                ..SceneConfig::default()
+            };
             scene.object.shape = shape.clone();
             scene.object.position_m = [x, y, 0.0];
             scene.object.rpy_rad = [0.0, 0.0, yaw];
