@@ -52,7 +52,7 @@ use iceoryx2::service::service_name::ServiceNameError;
 
 use crate::messages::{
     ExecutorStatus, GraspSet, HandSense, JointCommand, JointState, ObjectCloud, ObjectTruth,
-    OperatorCommand, RgbdFrame, Zeroable,
+    OperatorCommand, RgbdFrame, SimFault, Zeroable,
 };
 use crate::services::ServiceNames;
 
@@ -392,6 +392,7 @@ topic!(ExecutorStatus, Qos::STREAM, executor_status);
 topic!(ObjectTruth, Qos::STREAM, object_truth);
 topic!(GraspSet, Qos::GOAL, grasp_set);
 topic!(OperatorCommand, Qos::GOAL, operator_command);
+topic!(SimFault, Qos::GOAL, sim_fault);
 topic!(ObjectCloud, Qos::CLOUD, object_cloud);
 topic!(RgbdFrame, Qos::FRAME, rgbd_frame);
 

@@ -91,6 +91,10 @@ impl ServiceNames {
     pub fn object_truth(&self) -> String {
         self.name("sim/object_truth")
     }
+    /// [`crate::SimFault`], tests (or an operator's drill) → simulator.
+    pub fn sim_fault(&self) -> String {
+        self.name("sim/fault")
+    }
 }
 
 #[cfg(test)]

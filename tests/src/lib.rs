@@ -1,10 +1,17 @@
 //! Helpers for the workspace integration tests: locating the stack's binaries (built by
 //! `cargo build --release --workspace`, which the README's test command runs first) and running
-//! them with a deadline.
+//! them with a deadline; [`stack::Stack`], the real processes of one stack driven from a test
+//! (goals, re-arm, simulator faults, kill and restart); [`reliability`], the rows of the README's
+//! reliability table the fault tests write.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
+
+pub mod reliability;
+pub mod stack;
+
+pub use stack::{GraspResult, Proc, Stack, StackOptions};
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {

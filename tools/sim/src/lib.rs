@@ -15,7 +15,9 @@
 //! `JointState` (measured q, dq and the servo torque), `HandSense` (contact forces per actuator,
 //! taxels: see [`sensing`]) and `ObjectTruth`. [`SimWorld::render_camera`] ray-casts the head
 //! camera's `RgbdFrame` (see [`camera`]: about 6 ms per 640×480 frame on one core) and keeps the
-//! ground-truth object mask. Everything is deterministic for a given scene and command sequence
+//! ground-truth object mask. [`FaultInjector`] applies the `SimFault`s tests send (frozen,
+//! missing or non-finite state, force spikes, dead pads, stuck fingers, a slipping object; see
+//! [`fault`]). Everything is deterministic for a given scene and command sequence
 //! (the depth noise for a given seed and frame count).
 //!
 //! ```no_run
@@ -31,6 +33,7 @@
 pub mod camera;
 mod convert;
 pub mod error;
+pub mod fault;
 mod object;
 pub mod robot;
 pub mod scene;
@@ -39,6 +42,7 @@ mod world;
 
 pub use camera::{CameraConfig, CameraStats};
 pub use error::{CommandError, SimError};
+pub use fault::{FaultError, FaultInjector};
 pub use robot::OWN_URDF;
 pub use scene::{
     ObjectShape, ObjectSpec, PhysicsConfig, RobotConfig, SceneConfig, TableSpec, VesselSpec,

@@ -2,6 +2,7 @@
 //! period at a time, with the robot's inputs and outputs in the wire types.
 
 use nalgebra::{Isometry3, Vector3};
+use rapier3d::dynamics::CoefficientCombineRule;
 use rapier3d::math::Vector;
 use rapier3d::prelude::PhysicsWorld;
 use shm_schema::{
@@ -29,6 +30,10 @@ pub struct SimWorld {
     dt_s: f64,
     sim_time_s: f64,
     rejected_commands: u64,
+    /// Channels whose target is frozen (fault injection: a stuck finger).
+    stuck: [bool; DOF],
+    /// Object friction in force when it is not the scene's (fault injection: a slipping object).
+    object_friction_override: Option<f64>,
 }
 
 impl std::fmt::Debug for SimWorld {
@@ -90,6 +95,8 @@ impl SimWorld {
             dt_s,
             sim_time_s: 0.0,
             rejected_commands: 0,
+            stuck: [false; DOF],
+            object_friction_override: None,
         };
         Ok(world)
     }
@@ -136,10 +143,69 @@ impl SimWorld {
             self.rejected_commands += 1;
             return Err(error.into());
         }
-        for (channel, target) in self.robot.channels.iter_mut().zip(targets_rad) {
-            channel.target_rad = *target;
+        for ((channel, target), stuck) in self
+            .robot
+            .channels
+            .iter_mut()
+            .zip(targets_rad)
+            .zip(&self.stuck)
+        {
+            if !stuck {
+                channel.target_rad = *target;
+            }
         }
         Ok(())
+    }
+
+    /// Freezes (or releases) the servo target of channel `index` of the 26-vector: stuck, its
+    /// target is pinned to where its set-point is now, so the joint stops moving and ignores
+    /// commands; released, the next command moves it again. Out-of-range indices are ignored.
+    pub fn set_stuck(&mut self, index: usize, stuck: bool) {
+        let Some(flag) = self.stuck.get_mut(index) else {
+            return;
+        };
+        if stuck && !*flag {
+            let channel = &mut self.robot.channels[index];
+            channel.target_rad = channel.setpoint_rad;
+        }
+        *flag = stuck;
+    }
+
+    /// Which channels are stuck.
+    pub fn stuck(&self) -> [bool; DOF] {
+        self.stuck
+    }
+
+    /// Sets the friction coefficient of every object collider to `friction`, combined with the
+    /// other surface's by taking the smaller one (so the contact really gets it), or restores the
+    /// scene's friction and the default combine rule with `None`.
+    pub fn set_object_friction(&mut self, friction: Option<f64>) {
+        if friction == self.object_friction_override {
+            return;
+        }
+        let (value, rule) = match friction {
+            Some(value) => (value, CoefficientCombineRule::Min),
+            None => (self.scene.object.friction, CoefficientCombineRule::Average),
+        };
+        let colliders: Vec<_> = self
+            .physics
+            .bodies
+            .get(self.object.body)
+            .map(|body| body.colliders().to_vec())
+            .unwrap_or_default();
+        for handle in colliders {
+            if let Some(collider) = self.physics.colliders.get_mut(handle) {
+                collider.set_friction(value as f32);
+                collider.set_friction_combine_rule(rule);
+            }
+        }
+        self.object_friction_override = friction;
+    }
+
+    /// The object's friction coefficient in force.
+    pub fn object_friction(&self) -> f64 {
+        self.object_friction_override
+            .unwrap_or(self.scene.object.friction)
     }
 
     /// The servo targets in force.

@@ -5,6 +5,11 @@
 //! goes out at 15 Hz of simulated time (a phase accumulator over the 50 Hz periods: frames 3 or
 //! 4 periods apart), stamped like the `JointState` of the same physics instant, rendered only
 //! while the frame service has a subscriber.
+//!
+//! It also subscribes `SimFault` (tests and drills) and applies each fault from the next period
+//! on: frozen or missing state, non-finite values, force spikes, dead pads, stuck fingers, a
+//! slipping object (see `bdg_sim::fault`). In lock-step a period whose state is not published
+//! (a missing frame) is stepped without waiting for an answer: the executor runs no cycle then.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,13 +20,13 @@ use clap::Parser;
 use iceoryx2::prelude::*;
 
 use bdg_rt::driver::{install_stop_handler, PeriodicTimer};
-use bdg_sim::{SceneConfig, SimWorld, CONTROL_PERIOD_S};
+use bdg_sim::{FaultInjector, SceneConfig, SimWorld, CONTROL_PERIOD_S};
 use shm_schema::ports::{
     open_node_with, EventQos, Ipc, Listener, Notifier, Publisher, SignalHandlingMode, Subscriber,
 };
 use shm_schema::{
-    source, HandSense, Header, JointCommand, JointState, ObjectTruth, RgbdFrame, ServiceNames,
-    Zeroable,
+    sim_fault_target, source, HandSense, Header, JointCommand, JointState, ObjectTruth, RgbdFrame,
+    ServiceNames, SimFault, Zeroable,
 };
 
 /// The H1-2 + RH56DFTP physics simulator of the bimanual grasp stack.
@@ -136,6 +141,7 @@ struct Ports {
     hand_sense: Publisher<HandSense>,
     object_truth: Publisher<ObjectTruth>,
     command: Subscriber<JointCommand>,
+    faults: Subscriber<SimFault>,
     state_ready: Notifier,
     command_ready: Option<Listener>,
 }
@@ -148,6 +154,7 @@ impl Ports {
             hand_sense: Publisher::for_topic(&node, &names)?,
             object_truth: Publisher::for_topic(&node, &names)?,
             command: Subscriber::for_topic(&node, &names)?,
+            faults: Subscriber::for_topic(&node, &names)?,
             state_ready: Notifier::create(&node, &names.robot_state_event(), &EventQos::LOCK_STEP)?,
             command_ready: if lock_step {
                 Some(Listener::create(
@@ -164,23 +171,83 @@ impl Ports {
         Ok(ports)
     }
 
-    /// Publishes the world's state as period `seq` and wakes the executor. Returns the stamp.
-    fn publish(&self, world: &SimWorld, seq: u64) -> Result<u64> {
+    /// Publishes the world's state as period `seq`, shaped by the active faults, and wakes the
+    /// executor when a robot-state stream went out. Returns the stamp and whether it notified.
+    fn publish(
+        &self,
+        world: &SimWorld,
+        seq: u64,
+        faults: &mut FaultInjector,
+    ) -> Result<(u64, bool)> {
         let header = Header::now(seq, source::SIMULATOR);
-        self.joint_state.publish_in_place(|state| {
-            world.fill_joint_state(state);
-            state.header = header;
-        })?;
-        self.hand_sense.publish_in_place(|sense| {
-            world.fill_hand_sense(sense);
-            sense.header = header;
-        })?;
+        let mut robot_state_sent = false;
+        if faults.publishes(sim_fault_target::JOINT_STATE) {
+            self.joint_state.publish_in_place(|state| {
+                world.fill_joint_state(state);
+                state.header = header;
+                faults.edit_joint_state(state);
+            })?;
+            robot_state_sent = true;
+        }
+        if faults.publishes(sim_fault_target::HAND_SENSE) {
+            self.hand_sense.publish_in_place(|sense| {
+                world.fill_hand_sense(sense);
+                sense.header = header;
+                faults.edit_hand_sense(sense);
+            })?;
+            robot_state_sent = true;
+        }
         self.object_truth.publish_in_place(|truth| {
             world.fill_object_truth(truth);
             truth.header = header;
         })?;
-        self.state_ready.notify()?;
-        Ok(header.stamp_ns)
+        if robot_state_sent {
+            self.state_ready.notify()?;
+        }
+        Ok((header.stamp_ns, robot_state_sent))
+    }
+
+    /// Takes every `SimFault` that arrived (all of them, in order: a Clear followed by a new
+    /// fault must not lose the fault) into `faults`, for the period `seq` about to be made.
+    fn take_faults(&self, faults: &mut FaultInjector, seq: u64) -> Result<()> {
+        loop {
+            let fault = match self.faults.raw().receive() {
+                Ok(Some(sample)) => *sample.payload(),
+                Ok(None) => return Ok(()),
+                Err(error) => bail!("cannot receive on {}: {error:?}", self.faults.service()),
+            };
+            match faults.inject(&fault) {
+                Ok(kind) => eprintln!(
+                    "bdg-sim: period {seq}: fault {} (target {}, index {}, value {}, {}) applied",
+                    kind.name(),
+                    fault.target,
+                    fault.index,
+                    fault.value,
+                    match fault.duration_periods {
+                        0 => "until cleared".to_owned(),
+                        n => format!("{n} periods"),
+                    }
+                ),
+                Err(error) => eprintln!("bdg-sim: period {seq}: fault refused: {error}"),
+            }
+        }
+    }
+
+    /// Connect every port to the peers that exist now. Connecting maps their shared memory and
+    /// can take tens of milliseconds on a busy machine; done lazily inside the first publish it
+    /// would delay the second state by as much, and an executor already running takes a state
+    /// two periods late as stale.
+    fn connect(&self, camera: Option<&CameraPort>) -> Result<()> {
+        self.joint_state.update_connections()?;
+        self.hand_sense.update_connections()?;
+        self.object_truth.update_connections()?;
+        self.command.update_connections()?;
+        self.faults.update_connections()?;
+        self.state_ready.update_connections()?;
+        if let Some(camera) = camera {
+            camera.publisher.update_connections()?;
+        }
+        Ok(())
     }
 
     /// Number of processes listening for our state events: a lock-step executor.
@@ -298,6 +365,7 @@ fn run_lock_step(
     ports: &Ports,
     camera: &mut Option<CameraPort>,
     world: &mut SimWorld,
+    faults: &mut FaultInjector,
     args: &Args,
     stop: &AtomicBool,
     stats: &mut Stats,
@@ -311,8 +379,9 @@ fn run_lock_step(
     let timeout = Duration::from_millis(args.lock_step_timeout_ms.max(1));
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
+    ports.connect(camera.as_ref())?;
     listener.try_drain()?;
-    let stamp_ns = ports.publish(world, seq)?;
+    let (stamp_ns, mut notified) = ports.publish(world, seq, faults)?;
     if let Some(camera) = camera.as_mut() {
         camera.on_period(world, stamp_ns, stats);
     }
@@ -320,45 +389,52 @@ fn run_lock_step(
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
             return Ok(());
         }
-        // The executor answers every state event, with or without a command for it.
-        let deadline = Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                stats.lock_step_timeouts += 1;
-                if stats.lock_step_timeouts <= 10 {
-                    tracing::warn!(
-                        "no answer to state {seq} within {timeout:?}; stepping with the last targets"
-                    );
-                }
-                break;
-            }
-            match listener.wait_timeout(left) {
-                Ok(0) => continue,
-                Ok(_) => {
-                    match take_newest_command(ports, world, &mut command, stats)? {
-                        Some(state_seq) if state_seq >= seq => {}
-                        _ => stats.answers_without_command += 1,
+        // The executor answers every state event, with or without a command for it; a period
+        // whose state was not published (a missing frame) has nothing to answer.
+        if notified {
+            let deadline = Instant::now() + timeout;
+            loop {
+                let left = deadline.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    stats.lock_step_timeouts += 1;
+                    if stats.lock_step_timeouts <= 10 {
+                        tracing::warn!(
+                            "no answer to state {seq} within {timeout:?}; stepping with the last targets"
+                        );
                     }
                     break;
                 }
-                Err(error) if error.is_interrupt() => {
-                    if stop.load(Ordering::Relaxed) {
-                        return Ok(());
+                match listener.wait_timeout(left) {
+                    Ok(0) => continue,
+                    Ok(_) => {
+                        match take_newest_command(ports, world, &mut command, stats)? {
+                            Some(state_seq) if state_seq >= seq => {}
+                            _ => stats.answers_without_command += 1,
+                        }
+                        break;
                     }
+                    Err(error) if error.is_interrupt() => {
+                        if stop.load(Ordering::Relaxed) {
+                            return Ok(());
+                        }
+                    }
+                    Err(error) => return Err(error.into()),
                 }
-                Err(error) => return Err(error.into()),
             }
         }
+        ports.take_faults(faults, seq + 1)?;
+        faults.begin_period(world);
         step(world, stats)?;
         seq += 1;
         // Wake-ups that arrive late belong to an old state.
         listener.try_drain()?;
-        let stamp_ns = ports.publish(world, seq)?;
+        let (stamp_ns, sent) = ports.publish(world, seq, faults)?;
+        notified = sent;
         // Rendered while the executor works on the state just sent.
         if let Some(camera) = camera.as_mut() {
             camera.on_period(world, stamp_ns, stats);
         }
+        faults.end_period();
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
                 print_truth(world, seq);
@@ -371,31 +447,37 @@ fn run_real_time(
     ports: &Ports,
     camera: &mut Option<CameraPort>,
     world: &mut SimWorld,
+    faults: &mut FaultInjector,
     args: &Args,
     stop: &AtomicBool,
     stats: &mut Stats,
 ) -> Result<()> {
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
-    let stamp_ns = ports.publish(world, seq)?;
+    ports.connect(camera.as_ref())?;
+    // Deadlines count from the first state, whatever sending it (and its frame) costs.
+    let mut timer = PeriodicTimer::new(Duration::from_secs_f64(CONTROL_PERIOD_S));
+    let (stamp_ns, _) = ports.publish(world, seq, faults)?;
     if let Some(camera) = camera.as_mut() {
         camera.on_period(world, stamp_ns, stats);
     }
-    let mut timer = PeriodicTimer::new(Duration::from_secs_f64(CONTROL_PERIOD_S));
     loop {
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
             return Ok(());
         }
         let wake = timer.wait_next();
         stats.missed_deadlines += wake.missed_periods;
+        ports.take_faults(faults, seq + 1)?;
+        faults.begin_period(world);
         take_newest_command(ports, world, &mut command, stats)?;
         step(world, stats)?;
         seq += 1;
-        let stamp_ns = ports.publish(world, seq)?;
+        let (stamp_ns, _) = ports.publish(world, seq, faults)?;
         // After the state is out, so the frame never delays it.
         if let Some(camera) = camera.as_mut() {
             camera.on_period(world, stamp_ns, stats);
         }
+        faults.end_period();
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
                 print_truth(world, seq);
@@ -469,11 +551,28 @@ fn main() -> Result<()> {
     );
 
     let mut stats = Stats::default();
+    let mut faults = FaultInjector::new();
     let started = Instant::now();
     let result = if args.lock_step {
-        run_lock_step(&ports, &mut camera, &mut world, &args, stop, &mut stats)
+        run_lock_step(
+            &ports,
+            &mut camera,
+            &mut world,
+            &mut faults,
+            &args,
+            stop,
+            &mut stats,
+        )
     } else {
-        run_real_time(&ports, &mut camera, &mut world, &args, stop, &mut stats)
+        run_real_time(
+            &ports,
+            &mut camera,
+            &mut world,
+            &mut faults,
+            &args,
+            stop,
+            &mut stats,
+        )
     };
     let mean_ms = if stats.periods > 0 {
         stats.step_total.as_secs_f64() * 1e3 / stats.periods as f64
@@ -483,7 +582,7 @@ fn main() -> Result<()> {
     eprintln!(
         "bdg-sim: {} periods ({:.2} s simulated) in {:.2} s; physics {:.2} ms mean, {:.2} ms worst \
          per period; {} commands applied, {} rejected; {} lock-step timeouts, {} answers without \
-         a command; {} missed deadlines",
+         a command; {} missed deadlines; {} faults injected, {} refused",
         stats.periods,
         world.sim_time_s(),
         started.elapsed().as_secs_f64(),
@@ -494,6 +593,8 @@ fn main() -> Result<()> {
         stats.lock_step_timeouts,
         stats.answers_without_command,
         stats.missed_deadlines,
+        faults.injected(),
+        faults.rejected(),
     );
     if camera.is_some() {
         let mean_ms = if stats.camera_frames > 0 {
