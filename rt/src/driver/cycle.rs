@@ -27,6 +27,8 @@ pub trait Control {
     fn step(&mut self, observation: &Observation) -> CommandOut;
     /// Write the controller's part of the status.
     fn fill_status(&self, status: &mut ExecutorStatus);
+    /// How late the coming cycle's wake-up was (wall clock only).
+    fn note_wake_lateness(&mut self, _lateness_ns: i64) {}
 }
 
 impl Control for Executor {
@@ -36,6 +38,10 @@ impl Control for Executor {
 
     fn fill_status(&self, status: &mut ExecutorStatus) {
         Executor::fill_status(self, status)
+    }
+
+    fn note_wake_lateness(&mut self, lateness_ns: i64) {
+        Executor::note_wake_lateness(self, lateness_ns)
     }
 }
 
@@ -265,6 +271,7 @@ impl<C: Control> CycleRunner<C> {
     /// Record a wall-clock wake-up in the timing statistics.
     pub fn record_wake(&mut self, wake: &Wake) {
         self.stats.record_wake(wake);
+        self.controller.note_wake_lateness(wake.lateness_ns);
     }
 
     fn note<T>(

@@ -139,6 +139,7 @@ pub struct Executor {
     lift: [LiftReference; 2],
     lifted_m: f64,
 
+    late_wake_excused: bool,
     fault: Reason,
     last_rejection: Reason,
     rejected_robot_messages: u64,
@@ -182,12 +183,23 @@ impl Executor {
                 orientation: UnitQuaternion::identity(),
             }; 2],
             lifted_m: 0.0,
+            late_wake_excused: false,
             fault: Reason::NONE,
             last_rejection: Reason::NONE,
             rejected_robot_messages: 0,
             rejected_goals: 0,
             rejected_operator_commands: 0,
         })
+    }
+
+    /// Tell the executor that the coming cycle's wake-up was `lateness_ns` past its deadline.
+    /// More than half a period late means the machine itself stalled (this VM stalls for
+    /// 40–130 ms now and then), so that cycle is not counted against the robot's freshness:
+    /// staleness is judged by frames the robot missed, not by our own late wake-ups.
+    pub fn note_wake_lateness(&mut self, lateness_ns: i64) {
+        if lateness_ns as f64 > 0.5 * self.config.period_s * 1e9 {
+            self.late_wake_excused = true;
+        }
     }
 
     /// Current state.
@@ -259,8 +271,11 @@ impl Executor {
         self.cycle += 1;
         let state_accepted = self.ingest_joint_state(observation.joint_state);
         let sense_accepted = self.ingest_hand_sense(observation.hand_sense);
-        self.joint_stream.end_cycle(state_accepted);
-        self.sense_stream.end_cycle(sense_accepted);
+        // A cycle that woke late because the whole machine stalled does not count as one the
+        // robot missed: the robot side was stalled too and has not had its period yet.
+        let excused = std::mem::take(&mut self.late_wake_excused);
+        self.joint_stream.end_cycle(state_accepted || excused);
+        self.sense_stream.end_cycle(sense_accepted || excused);
 
         if !self.joint_stream.ever_accepted {
             return self.output(false);
