@@ -205,17 +205,29 @@ fn a_late_wake_up_of_our_own_is_not_counted_as_a_missed_robot_frame() {
     rig.cycle_with(&state, &sense, None, None);
     // The machine stalled: we wake 60 ms late and the robot has not published yet.
     rig.executor.note_wake_lateness(60_000_000);
-    assert_ne!(rig.cycle_with(&state, &sense, None, None).state, ExecutorState::Fault);
+    assert_ne!(
+        rig.cycle_with(&state, &sense, None, None).state,
+        ExecutorState::Fault
+    );
     // A punctual cycle without a new frame counts once: still tolerated.
-    assert_ne!(rig.cycle_with(&state, &sense, None, None).state, ExecutorState::Fault);
+    assert_ne!(
+        rig.cycle_with(&state, &sense, None, None).state,
+        ExecutorState::Fault
+    );
     // The second punctual one faults, as any robot that stopped publishing must.
-    assert_eq!(rig.cycle_with(&state, &sense, None, None).state, ExecutorState::Fault);
+    assert_eq!(
+        rig.cycle_with(&state, &sense, None, None).state,
+        ExecutorState::Fault
+    );
     // A late wake-up shorter than half a period excuses nothing.
     let mut rig = Rig::new(ExecutorConfig::default());
     rig.cycle_with(&state, &sense, None, None);
     rig.executor.note_wake_lateness(5_000_000);
     rig.cycle_with(&state, &sense, None, None);
-    assert_eq!(rig.cycle_with(&state, &sense, None, None).state, ExecutorState::Fault);
+    assert_eq!(
+        rig.cycle_with(&state, &sense, None, None).state,
+        ExecutorState::Fault
+    );
 }
 
 #[test]
