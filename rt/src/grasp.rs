@@ -10,8 +10,8 @@
 //! the thumb and the wrist pass over the top edge — the way a person carries a box from the
 //! sides, thumbs on top.
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use shm_schema::{Side, DOF};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
+use shm_schema::{ObjectTruth, Side, DOF};
 
 use crate::model::{IkError, IkParams, RobotModel, ARM_JOINTS};
 
@@ -24,6 +24,31 @@ pub struct HugTarget {
     pub half_width_m: f64,
     /// Half the object's height (torso z), m.
     pub half_height_m: f64,
+}
+
+impl HugTarget {
+    /// The target of the object in a simulator (or motion-capture) report: its centroid, and
+    /// half its bounding box's extent along the torso's y and z axes, whatever its orientation.
+    pub fn from_object_truth(truth: &ObjectTruth) -> Self {
+        let [x, y, z] = truth.object_in_torso.translation_m;
+        let [qx, qy, qz, qw] = truth.object_in_torso.rotation_xyzw;
+        let rotation = UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz));
+        let extent = Vector3::from(truth.object_extent_m);
+        let half_extent_along = |torso_axis: usize| {
+            0.5 * (0..3)
+                .map(|axis| {
+                    let mut edge = Vector3::zeros();
+                    edge[axis] = extent[axis];
+                    (rotation * edge)[torso_axis].abs()
+                })
+                .sum::<f64>()
+        };
+        HugTarget {
+            centroid_in_torso: Vector3::new(x, y, z),
+            half_width_m: half_extent_along(1),
+            half_height_m: half_extent_along(2),
+        }
+    }
 }
 
 /// How the palms meet the faces.
@@ -203,6 +228,21 @@ mod tests {
             let wanted = palm_on_face(side, &default_box(), &shape);
             assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
         }
+    }
+
+    #[test]
+    fn a_yawed_object_is_measured_along_the_torso_axes() {
+        use shm_schema::Zeroable;
+        let mut truth = ObjectTruth::zeroed();
+        truth.object_in_torso.translation_m = [0.45, 0.0, 0.125];
+        // 90° about z: the object's x extent now lies along the torso's y.
+        let half = std::f64::consts::FRAC_1_SQRT_2;
+        truth.object_in_torso.rotation_xyzw = [0.0, 0.0, half, half];
+        truth.object_extent_m = [0.40, 0.30, 0.25];
+        let target = HugTarget::from_object_truth(&truth);
+        assert!((target.half_width_m - 0.20).abs() < 1e-9);
+        assert!((target.half_height_m - 0.125).abs() < 1e-9);
+        assert!((target.centroid_in_torso.x - 0.45).abs() < 1e-12);
     }
 
     #[test]

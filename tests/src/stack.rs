@@ -16,7 +16,6 @@ use bdg_rt::executor::SafetyEnvelope;
 use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
 use bdg_rt::model::RobotModel;
 use iceoryx2::node::Node;
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shm_schema::ports::{open_node, Ipc, Publisher, Subscriber, Topic};
 use shm_schema::{
     grasp_flags, source, CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, Header,
@@ -155,28 +154,6 @@ fn drain<T: Topic, U>(subscriber: &Subscriber<T>, out: &mut Vec<U>, map: impl Fn
             Ok(None) => return,
             Err(error) => panic!("cannot receive on {}: {error:?}", subscriber.service()),
         }
-    }
-}
-
-/// The hug target of the object the simulator reports (as `bdg demo` computes it).
-pub fn hug_target(truth: &ObjectTruth) -> HugTarget {
-    let [x, y, z] = truth.object_in_torso.translation_m;
-    let [qx, qy, qz, qw] = truth.object_in_torso.rotation_xyzw;
-    let rotation = UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz));
-    let extent = Vector3::from(truth.object_extent_m);
-    let half_extent_along = |torso_axis: usize| {
-        0.5 * (0..3)
-            .map(|axis| {
-                let mut edge = Vector3::zeros();
-                edge[axis] = extent[axis];
-                (rotation * edge)[torso_axis].abs()
-            })
-            .sum::<f64>()
-    };
-    HugTarget {
-        centroid_in_torso: Vector3::new(x, y, z),
-        half_width_m: half_extent_along(1),
-        half_height_m: half_extent_along(2),
     }
 }
 
@@ -602,7 +579,7 @@ impl Stack {
     /// goal's seq. The executor takes it only in Idle.
     pub fn send_goal(&mut self) -> u64 {
         self.poll();
-        let target = hug_target(self.truth());
+        let target = HugTarget::from_object_truth(self.truth());
         let goal = analytic_grasp(&self.model, &target, &HugShape::default()).expect("a grasp");
         self.goal_seq += 1;
         let mut set = GraspSet::zeroed();

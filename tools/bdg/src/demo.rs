@@ -9,7 +9,6 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
 use bdg_rt::model::RobotModel;
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use shm_schema::ports::{open_node, Publisher, Subscriber};
 use shm_schema::{
     grasp_flags, source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud,
@@ -40,32 +39,16 @@ fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// The hug target of the object the simulator reports.
+/// The hug target of the object the simulator reports, refusing an object with no extent.
 fn hug_target(truth: &ObjectTruth) -> Result<HugTarget> {
-    let [x, y, z] = truth.object_in_torso.translation_m;
-    let [qx, qy, qz, qw] = truth.object_in_torso.rotation_xyzw;
-    let rotation = UnitQuaternion::from_quaternion(Quaternion::new(qw, qx, qy, qz));
-    let extent = Vector3::from(truth.object_extent_m);
-    // Half the object's extent along a torso axis, whatever its orientation.
-    let half_extent_along = |torso_axis: usize| {
-        0.5 * (0..3)
-            .map(|axis| {
-                let mut edge = Vector3::zeros();
-                edge[axis] = extent[axis];
-                (rotation * edge)[torso_axis].abs()
-            })
-            .sum::<f64>()
-    };
-    let half_width_m = half_extent_along(1);
-    let half_height_m = half_extent_along(2);
-    if !(half_width_m.is_finite() && half_width_m > 0.0) {
-        bail!("the simulator reports an object of extent {extent:?} m: nothing to grasp");
+    let target = HugTarget::from_object_truth(truth);
+    if !(target.half_width_m.is_finite() && target.half_width_m > 0.0) {
+        bail!(
+            "the simulator reports an object of extent {:?} m: nothing to grasp",
+            truth.object_extent_m
+        );
     }
-    Ok(HugTarget {
-        centroid_in_torso: Vector3::new(x, y, z),
-        half_width_m,
-        half_height_m,
-    })
+    Ok(target)
 }
 
 /// One trial. Exit code 0 on success, 1 on failure, 2 when the stack itself broke.

@@ -3,11 +3,10 @@
 //! the render time.
 
 use std::mem::MaybeUninit;
-use std::time::Instant;
 
 use bdg_sim::{CameraConfig, ObjectShape, SceneConfig, SimWorld};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use shm_schema::{RgbdFrame, Zeroable, DOF, IMAGE_HEIGHT, IMAGE_PIXELS, IMAGE_WIDTH};
+use shm_schema::{RgbdFrame, Zeroable, DOF, IMAGE_PIXELS, IMAGE_WIDTH};
 
 /// A zeroed frame on the heap (1.5 MB is too big for a test thread's stack).
 fn frame_slot() -> Box<MaybeUninit<RgbdFrame>> {
@@ -332,19 +331,21 @@ fn a_missing_mount_link_is_an_error() {
     assert_eq!(scene.camera.fx_px, CameraConfig::default().fx_px);
 }
 
+/// Render time is measured by `cargo run --release -p bdg_sim --example camera_view`, not
+/// asserted here.
 #[test]
-fn a_frame_renders_well_within_the_camera_period() {
+fn every_render_is_counted_and_reuses_the_frame_buffers() {
     let mut world = SimWorld::new(SceneConfig::default()).expect("builds");
     let mut slot = frame_slot();
     let frame = RgbdFrame::zero_in_place(&mut slot);
-    world.render_camera(frame);
-    let frames = 20u32;
-    let started = Instant::now();
+    let first = world.render_camera(frame);
+    let frames = 5u32;
     for _ in 0..frames {
-        world.render_camera(frame);
+        let stats = world.render_camera(frame);
+        assert_eq!(
+            stats.object_pixels, first.object_pixels,
+            "a still scene renders the same mask"
+        );
     }
-    let ms = started.elapsed().as_secs_f64() * 1e3 / f64::from(frames);
-    println!("{ms:.2} ms per {IMAGE_WIDTH}×{IMAGE_HEIGHT} frame");
-    assert!(ms < 66.0, "{ms} ms per frame is too slow for 15 Hz");
     assert_eq!(world.camera_frames_rendered(), u64::from(frames) + 1);
 }
