@@ -8,7 +8,7 @@
 
 use std::time::Duration;
 
-use bdg_rt::driver::sleep_for;
+use bdg_model::timing::sleep_for;
 use shm_schema::{monotonic_now_ns, ExecutorState};
 
 use crate::rig::{self, run_episode};

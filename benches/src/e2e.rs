@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-use bdg_rt::driver::{sleep_for, PeriodicTimer};
+use bdg_model::timing::{sleep_for, PeriodicTimer};
 use shm_schema::ports::{open_node, EventQos, Listener, Notifier, Publisher, Subscriber};
 use shm_schema::{
     monotonic_now_ns, ExecutorState, GraspSet, HandSense, JointCommand, JointState, ServiceNames,

@@ -22,7 +22,7 @@ use std::path::PathBuf;
 use std::process::Child;
 use std::time::{Duration, Instant};
 
-use bdg_rt::driver::{sleep_for, PeriodicTimer};
+use bdg_model::timing::{sleep_for, PeriodicTimer};
 use shm_schema::ports::{open_node, EventQos, Listener, Notifier, Publisher, Subscriber, Topic};
 use shm_schema::{monotonic_now_ns, Header, JointState, RgbdFrame};
 

@@ -7,9 +7,9 @@
 //! squeeze ends); a finger past 0.6 rad feels a force growing with the overshoot (so the
 //! finger close ends on contact).
 
+use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation};
-use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_rt::model::{arm_q, RobotModel};
 use nalgebra::Vector3;
 use shm_schema::{
     grasp_flags, ExecutorState, GraspSet, HandSense, JointState, Side, Zeroable, DOF,

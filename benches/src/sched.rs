@@ -8,7 +8,7 @@ use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::Command;
 
-use bdg_rt::driver::RtSetup;
+use bdg_model::sched::RtSetup;
 
 /// What a measured thread asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

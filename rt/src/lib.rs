@@ -1,8 +1,7 @@
-//! Real-time side of the bimanual grasp stack: the robot model, the planner, the executor state
-//! machine, the safety envelope and the 50 Hz driver. The executor core is pure (no I/O), so the
-//! same code runs on the wall clock, in lock-step with the simulator and in replay.
+//! Real-time side of the bimanual grasp stack: the planner, the executor state machine, the
+//! safety envelope and the 50 Hz driver, on the robot model of `bdg_model`. The executor core
+//! is pure (no I/O), so the same code runs on the wall clock, in lock-step with the simulator
+//! and in replay.
 
 pub mod driver;
 pub mod executor;
-pub mod grasp;
-pub mod model;

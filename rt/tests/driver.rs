@@ -5,10 +5,11 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use bdg_model::sched::{RtSetup, RtStatusFields};
+use bdg_model::timing::{sleep_for, PeriodicTimer};
 use bdg_rt::driver::{
-    drive, pool_served_on_this_thread, pool_stats, sleep_for, use_pool_on_this_thread, Control,
-    CycleRunner, Histogram, LatenessStats, LoopExit, Pacing, PeriodicTimer, RtAllocator,
-    RtFileConfig, RtPorts, RtSetup, RtStatusFields,
+    drive, pool_served_on_this_thread, pool_stats, use_pool_on_this_thread, Control, CycleRunner,
+    Histogram, LatenessStats, LoopExit, Pacing, RtAllocator, RtFileConfig, RtPorts,
 };
 use bdg_rt::executor::{CommandOut, Observation};
 use shm_schema::ports::{open_node, Publisher, Subscriber};

@@ -3,9 +3,9 @@
 
 mod common;
 
+use bdg_model::grasp::{palm_on_face, HugShape};
+use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation, StageSwitches};
-use bdg_rt::grasp::{palm_on_face, HugShape};
-use bdg_rt::model::{arm_q, RobotModel};
 use common::{goal, grasp_set, hug_target, FakeRobot};
 use proptest::prelude::*;
 use shm_schema::{

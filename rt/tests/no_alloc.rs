@@ -8,13 +8,14 @@ use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::sched::RtStatusFields;
+use bdg_model::RobotModel;
 use bdg_rt::driver::{
     drive, pool_served_on_this_thread, use_pool_on_this_thread, CycleRunner, LoopExit, Pacing,
-    RtAllocator, RtPorts, RtStatusFields,
+    RtAllocator, RtPorts,
 };
 use bdg_rt::executor::{Executor, ExecutorConfig};
-use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_rt::model::RobotModel;
 use nalgebra::Vector3;
 use shm_schema::ports::{open_node, EventQos, Listener, Notifier, Publisher, Subscriber};
 use shm_schema::{

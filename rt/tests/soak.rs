@@ -7,8 +7,8 @@ mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+use bdg_model::RobotModel;
 use bdg_rt::executor::{Executor, ExecutorConfig, Observation};
-use bdg_rt::model::RobotModel;
 use common::{goal, grasp_set, FakeRobot};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

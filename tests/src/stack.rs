@@ -12,9 +12,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::RobotModel;
 use bdg_rt::executor::SafetyEnvelope;
-use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_rt::model::RobotModel;
 use iceoryx2::node::Node;
 use shm_schema::ports::{open_node, Ipc, Publisher, Subscriber, Topic};
 use shm_schema::{

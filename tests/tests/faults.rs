@@ -1,6 +1,6 @@
 //! Fault injection across the real processes: `bdg-sim` (which applies `SimFault`s), `bdg-rt` and,
 //! for one test, `bdg-perception`, each a separate process over iceoryx2 shared memory. The test
-//! sends the scripted goal itself (`bdg_rt::grasp::analytic_grasp` of the box the simulator
+//! sends the scripted goal itself (`bdg_model::grasp::analytic_grasp` of the box the simulator
 //! reports, as `bdg demo --scripted` does), injects one fault and checks what the executor and
 //! the object do.
 //!

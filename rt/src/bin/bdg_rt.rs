@@ -9,12 +9,13 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::Parser;
 
+use bdg_model::signal::install_stop_handler;
+use bdg_model::RobotModel;
 use bdg_rt::driver::{
-    drive, install_stop_handler, pool_stats, use_pool_on_this_thread, CycleRunner, LockStepWait,
-    LoopExit, Pacing, RtAllocator, RtFileConfig, RtPorts,
+    drive, pool_stats, use_pool_on_this_thread, CycleRunner, LockStepWait, LoopExit, Pacing,
+    RtAllocator, RtFileConfig, RtPorts,
 };
 use bdg_rt::executor::Executor;
-use bdg_rt::model::RobotModel;
 use shm_schema::ports::{open_node_with, SignalHandlingMode};
 use shm_schema::ServiceNames;
 

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::setup::RtSetup;
 use crate::executor::ExecutorConfig;
+use bdg_model::sched::RtSetup;
 
 /// `[rt]`: how the loop is scheduled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]

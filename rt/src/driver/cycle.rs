@@ -16,10 +16,10 @@ use shm_schema::{
     JointCommand, JointState, OperatorCommand, Reason, ServiceNames, Zeroable,
 };
 
-use super::setup::RtStatusFields;
 use super::stats::{LatenessStats, TimingSummary};
-use super::timer::{sleep_for, PeriodicTimer, Wake};
 use crate::executor::{CommandOut, Executor, Observation};
+use bdg_model::sched::RtStatusFields;
+use bdg_model::timing::{sleep_for, PeriodicTimer, Wake};
 
 /// The pure controller a cycle runs: the executor, or a stand-in in tests.
 pub trait Control {
@@ -263,7 +263,7 @@ impl<C: Control> CycleRunner<C> {
         }
     }
 
-    /// Update the scheduling facts (after [`super::RtSetup::apply`]).
+    /// Update the scheduling facts (after [`bdg_model::sched::RtSetup::apply`]).
     pub fn set_rt_status(&mut self, rt: RtStatusFields) {
         self.rt = rt;
     }

@@ -1,7 +1,7 @@
 //! The 50 Hz real-time driver: affinity, priority, memory locking, absolute-deadline sleep, the
 //! lock-step wake-up, timing statistics, and the cycle body shared by `bdg-rt` and the tests.
 //!
-//! What runs inside the cycle ([`drive`], [`CycleRunner::run_once`], [`PeriodicTimer::wait_next`],
+//! What runs inside the cycle ([`drive`], [`CycleRunner::run_once`], [`bdg_model::timing::PeriodicTimer::wait_next`],
 //! [`LatenessStats`]) never allocates, locks or logs; setup and reporting around it may.
 //! `rt/tests/no_alloc.rs` checks it with the real executor over real iceoryx2 ports.
 //!
@@ -30,10 +30,7 @@
 pub mod alloc;
 mod config;
 mod cycle;
-mod setup;
-mod signal;
 mod stats;
-mod timer;
 
 pub use alloc::{
     pool_served_on_this_thread, pool_stats, use_pool_on_this_thread, PoolStats, RtAllocator,
@@ -43,7 +40,4 @@ pub use cycle::{
     drive, Control, CycleCounters, CycleOutcome, CycleRunner, LockStepWait, LoopExit, Pacing,
     RtPorts, RunSummary, Transition, TRANSITION_LOG,
 };
-pub use setup::{prefault_stack, RtReport, RtSetup, RtStatusFields};
-pub use signal::{install_stop_handler, stop_flag};
 pub use stats::{Histogram, LatenessStats, RunningStats, TimingSummary, HISTOGRAM_BUCKETS};
-pub use timer::{sleep_for, sleep_until_ns, PeriodicTimer, Wake};

@@ -227,7 +227,7 @@ impl LatenessStats {
     }
 
     /// Record a wake-up of the periodic timer.
-    pub fn record_wake(&mut self, wake: &super::Wake) {
+    pub fn record_wake(&mut self, wake: &bdg_model::timing::Wake) {
         self.record_lateness(wake.lateness_ns, wake.missed_periods);
     }
 

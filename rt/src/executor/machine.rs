@@ -12,7 +12,7 @@ use super::config::{ConfigError, ExecutorConfig};
 use super::plan::{plan_grasp, segment_duration, GraspPlan, Segment};
 use super::safety::SafetyEnvelope;
 use super::{CommandOut, Observation};
-use crate::model::{arm_q, ArmChain, RobotModel, ARM_JOINTS};
+use bdg_model::{arm_q, ArmChain, RobotModel, ARM_JOINTS};
 
 /// Digits closed in the finger stage, by actuator index (thumb rotation stays put).
 const CLOSING_DIGITS: [Digit; 5] = [

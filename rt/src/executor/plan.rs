@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Translation3, Vector3};
 use shm_schema::{JointLimit, Reason, ReasonCode, Side, DOF};
 
 use super::config::ExecutorConfig;
-use crate::model::{arm_q, ArmChain, IkError, IkParams, ARM_JOINTS};
+use bdg_model::{arm_q, ArmChain, IkError, IkParams, ARM_JOINTS};
 
 /// A linear joint-space segment.
 #[derive(Clone, Copy, Debug, PartialEq)]

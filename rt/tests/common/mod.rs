@@ -2,9 +2,9 @@
 
 #![allow(dead_code)]
 
+use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::CommandOut;
-use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_rt::model::{arm_q, RobotModel};
 use nalgebra::Vector3;
 use shm_schema::{grasp_flags, GraspSet, HandSense, JointState, Side, Zeroable, DOF};
 

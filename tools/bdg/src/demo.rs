@@ -7,8 +7,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_rt::model::RobotModel;
+use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::RobotModel;
 use shm_schema::ports::{open_node, Publisher, Subscriber};
 use shm_schema::{
     grasp_flags, source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud,

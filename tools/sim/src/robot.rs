@@ -34,7 +34,7 @@ use crate::error::SimError;
 use crate::scene::RobotConfig;
 
 /// The project's own robot model, embedded at build time.
-pub const OWN_URDF: &str = include_str!("../../../rt/model/h1_2_bimanual.urdf");
+pub use bdg_model::OWN_URDF;
 
 /// The root link: the torso frame is the world frame.
 pub const ROOT_LINK: &str = "torso_link";
@@ -455,7 +455,7 @@ impl Robot {
         let mut hand_base_body = [0; 2];
         let mut hand_base_in_body = [Isometry3::identity(); 2];
         for side in Side::BOTH {
-            let name = bdg_rt::model::hand_base_link(side);
+            let name = bdg_model::hand_base_link(side);
             let place = placements
                 .get(name)
                 .ok_or_else(|| SimError::Model(format!("no link named {name}")))?;

@@ -47,7 +47,7 @@ impl std::fmt::Debug for SimWorld {
 }
 
 impl SimWorld {
-    /// The scene with the project's own robot model (`rt/model/h1_2_bimanual.urdf`).
+    /// The scene with the project's own robot model (`rt/model/urdf/h1_2_bimanual.urdf`).
     pub fn new(scene: SceneConfig) -> Result<Self, SimError> {
         Self::with_urdf(scene, OWN_URDF)
     }
@@ -301,7 +301,7 @@ impl SimWorld {
             .unwrap_or_else(Vector3::zeros)
     }
 
-    /// Palm frame of one hand in the torso frame (see `bdg_rt::model::palm_in_hand_base`).
+    /// Palm frame of one hand in the torso frame (see `bdg_model::palm_in_hand_base`).
     pub fn palm_in_torso(&self, side: Side) -> Isometry3<f64> {
         let body = self.robot.bodies[self.robot.hand_base_body[side.index()]].handle;
         let body_pose = self
@@ -310,9 +310,7 @@ impl SimWorld {
             .get(body)
             .map(|b| from_pose(b.position()))
             .unwrap_or_else(Isometry3::identity);
-        body_pose
-            * self.robot.hand_base_in_body[side.index()]
-            * bdg_rt::model::palm_in_hand_base(side)
+        body_pose * self.robot.hand_base_in_body[side.index()] * bdg_model::palm_in_hand_base(side)
     }
 
     /// Actuator forces of the last period, `[left, right]` × hardware order, N.

@@ -6,7 +6,7 @@ mod common;
 
 use std::time::Instant;
 
-use bdg_rt::model::{arm_q, RobotModel};
+use bdg_model::{arm_q, RobotModel};
 use bdg_sim::{ObjectShape, SceneConfig, SimWorld, CONTROL_PERIOD_S, HANGING_POSE};
 use common::{hold, ik_both, scripted_lift, stream, BOX_FACE_Y_M, SIDE_GRASP};
 use shm_schema::{

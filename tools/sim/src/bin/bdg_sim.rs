@@ -19,7 +19,8 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use iceoryx2::prelude::*;
 
-use bdg_rt::driver::{install_stop_handler, PeriodicTimer};
+use bdg_model::signal::install_stop_handler;
+use bdg_model::timing::PeriodicTimer;
 use bdg_sim::{FaultInjector, SceneConfig, SimWorld, CONTROL_PERIOD_S};
 use shm_schema::ports::{
     open_node_with, EventQos, Ipc, Listener, Notifier, Publisher, SignalHandlingMode, Subscriber,
@@ -356,7 +357,7 @@ fn wait_for_executor(ports: &Ports, stop: &AtomicBool) -> Result<bool> {
             eprintln!("bdg-sim: waiting for the executor (bdg-rt --lock-step) to appear");
             announced = true;
         }
-        bdg_rt::driver::sleep_for(Duration::from_millis(20));
+        bdg_model::timing::sleep_for(Duration::from_millis(20));
     }
     Ok(false)
 }

@@ -1,9 +1,9 @@
-//! Helpers shared by the physics tests: palm targets, IK through `bdg_rt::model`, streaming
+//! Helpers shared by the physics tests: palm targets, IK through `bdg_model`, streaming
 //! targets at 50 Hz, and the scripted squeeze-and-lift of the default box.
 
 #![allow(dead_code)]
 
-use bdg_rt::model::{arm_q, IkParams, RobotModel};
+use bdg_model::{arm_q, IkParams, RobotModel};
 use bdg_sim::{SceneConfig, SimWorld, CONTROL_PERIOD_S};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use shm_schema::{Side, DOF};

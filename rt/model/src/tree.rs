@@ -1,7 +1,7 @@
 //! Forward kinematics of the whole tree below the root link, fingers included.
 //!
 //! For tests and tools (the simulator, the FK cross-check): it takes and returns maps keyed by
-//! name and allocates. The 50 Hz cycle uses [`ArmChain`](super::ArmChain) instead.
+//! name and allocates. The 50 Hz cycle uses [`ArmChain`](crate::ArmChain) instead.
 
 use std::collections::HashMap;
 

@@ -20,8 +20,8 @@
 
 use nalgebra::{Isometry3, Vector3, Vector6};
 
-use super::chain::{ArmChain, Vector7, ARM_JOINTS};
-use super::error::IkError;
+use crate::chain::{ArmChain, Vector7, ARM_JOINTS};
+use crate::error::IkError;
 
 /// Settings of [`ArmChain::ik`].
 #[derive(Clone, Copy, Debug, PartialEq)]

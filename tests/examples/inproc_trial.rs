@@ -1,8 +1,8 @@
 //! One scripted grasp trial with the executor and the simulator in one process, printing the
 //! palms and forces each cycle: a tool for tuning, not part of the stack.
+use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::{Executor, ExecutorConfig, Observation};
-use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_rt::model::{arm_q, RobotModel};
 use bdg_sim::{SceneConfig, SimWorld, CONTROL_PERIOD_S};
 use nalgebra::Vector3;
 use shm_schema::*;

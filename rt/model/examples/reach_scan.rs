@@ -1,6 +1,6 @@
 //! Scans box centroids for which the analytic hug is reachable (a tool for choosing scenes).
-use bdg_rt::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_rt::model::RobotModel;
+use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::RobotModel;
 use nalgebra::Vector3;
 
 fn main() -> anyhow::Result<()> {

@@ -86,7 +86,7 @@ impl ArmChain {
         self.hand_base_in_last_link
     }
 
-    /// Palm frame in `{side}_base_link` (see [`palm_in_hand_base`](super::palm_in_hand_base)).
+    /// Palm frame in `{side}_base_link` (see [`palm_in_hand_base`](crate::palm_in_hand_base)).
     pub fn palm_in_hand_base(&self) -> Isometry3<f64> {
         self.palm_in_hand_base
     }

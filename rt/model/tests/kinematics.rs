@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use bdg_rt::model::{
+use bdg_model::{
     palm_in_hand_base, ArmChain, IkError, IkParams, ModelError, RobotModel, ARM_JOINTS,
     JOINT_NAMES_26, VENDOR_URDF_ENV,
 };
@@ -117,7 +117,7 @@ fn fk_matches_vendor_urdf_on_1000_random_configurations() {
             );
         }
         for side in Side::BOTH {
-            let arm_q = bdg_rt::model::arm_q(side, &q26);
+            let arm_q = bdg_model::arm_q(side, &q26);
             let base_link = format!("{}_base_link", side.prefix());
             let palm_from_tree = our_poses[&base_link] * palm_in_hand_base(side);
             for model in [&ours, &vendor] {
@@ -428,8 +428,7 @@ fn dls_step_follows_a_small_twist_and_stays_within_limits() {
 
 #[test]
 fn missing_joint_is_a_clear_error() {
-    let urdf = include_str!("../model/h1_2_bimanual.urdf")
-        .replace("\"left_elbow_joint\"", "\"left_elbow_jnt\"");
+    let urdf = bdg_model::OWN_URDF.replace("\"left_elbow_joint\"", "\"left_elbow_jnt\"");
     match RobotModel::from_urdf_str(&urdf) {
         Err(error @ ModelError::MissingJoint { .. }) => {
             assert_eq!(
@@ -443,7 +442,7 @@ fn missing_joint_is_a_clear_error() {
 
 #[test]
 fn bad_urdfs_are_clear_errors() {
-    let own = include_str!("../model/h1_2_bimanual.urdf");
+    let own = bdg_model::OWN_URDF;
     let not_xml = RobotModel::from_urdf_str("<robot name=\"x\"><link").unwrap_err();
     assert!(matches!(not_xml, ModelError::Parse { .. }), "{not_xml}");
     let missing_file =

@@ -13,7 +13,7 @@
 use nalgebra::{Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
 use shm_schema::{ObjectTruth, Side, DOF};
 
-use crate::model::{IkError, IkParams, RobotModel, ARM_JOINTS};
+use crate::{IkError, IkParams, RobotModel, ARM_JOINTS};
 
 /// An object to hug, as far as the analytic grasp needs to know it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -224,7 +224,7 @@ mod tests {
         let shape = HugShape::default();
         let goal = analytic_grasp(&model, &default_box(), &shape).expect("reachable");
         for side in Side::BOTH {
-            let reached = model.arm(side).palm_pose(&crate::model::arm_q(side, &goal));
+            let reached = model.arm(side).palm_pose(&crate::arm_q(side, &goal));
             let wanted = palm_on_face(side, &default_box(), &shape);
             assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
         }

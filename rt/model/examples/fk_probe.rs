@@ -1,6 +1,6 @@
 //! Prints the palm pose of the left arm for joint values given on the command line
 //! (7 numbers, rad): a tool for choosing poses.
-use bdg_rt::model::RobotModel;
+use bdg_model::RobotModel;
 use shm_schema::Side;
 
 fn main() -> anyhow::Result<()> {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use nalgebra::Vector3;
 
-/// Why a URDF could not become a [`RobotModel`](super::RobotModel).
+/// Why a URDF could not become a [`RobotModel`](crate::RobotModel).
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
     /// The URDF file could not be read.
@@ -18,7 +18,7 @@ pub enum ModelError {
     /// The text is not a URDF that urdf-rs understands.
     #[error("cannot parse URDF {origin}: {source}")]
     Parse {
-        /// File path, or `<string>` for [`RobotModel::from_urdf_str`](super::RobotModel::from_urdf_str).
+        /// File path, or `<string>` for [`RobotModel::from_urdf_str`](crate::RobotModel::from_urdf_str).
         origin: String,
         /// What urdf-rs said.
         source: urdf_rs::UrdfError,

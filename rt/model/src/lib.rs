@@ -1,4 +1,8 @@
-//! Robot model: URDF → fixed-size kinematic chains.
+//! The robot model every process shares — URDF → fixed-size kinematic chains, FK, palm frames,
+//! Jacobians, IK — plus what is computed from it alone (the analytic grasp, [`grasp`]) and the
+//! timing, signal and scheduling helpers of the stack's periodic processes ([`timing`],
+//! [`signal`], [`sched`]). The executor, the simulator and inference depend on this crate; none
+//! of them needs the executor's.
 //!
 //! [`RobotModel`] parses a URDF once (allocating, at start-up), checks the 26 joints of the
 //! command vector, and builds one [`ArmChain`] per arm from `torso_link` to the palm frame. The
@@ -8,7 +12,11 @@
 
 mod chain;
 mod error;
+pub mod grasp;
 mod ik;
+pub mod sched;
+pub mod signal;
+pub mod timing;
 mod tree;
 
 use std::borrow::Cow;
@@ -35,7 +43,7 @@ pub const JOINT_NAMES_26: [&str; DOF] = JOINT_NAMES;
 pub const VENDOR_URDF_ENV: &str = "BDG_VENDOR_URDF";
 
 /// The project's own model file, embedded so that the executor needs no file at run time.
-const OWN_URDF: &str = include_str!("../../model/h1_2_bimanual.urdf");
+pub const OWN_URDF: &str = include_str!("../urdf/h1_2_bimanual.urdf");
 
 /// Limits must agree with `shm_schema::JOINT_LIMITS` to this much (rad, rad/s, N·m).
 const LIMIT_TABLE_TOLERANCE: f64 = 1e-6;
@@ -90,9 +98,9 @@ pub struct RobotModel {
 }
 
 impl RobotModel {
-    /// The project's own model, `rt/model/h1_2_bimanual.urdf`, embedded at build time.
+    /// The project's own model, `rt/model/urdf/h1_2_bimanual.urdf`, embedded at build time.
     pub fn own() -> Result<Self, ModelError> {
-        Self::parse(OWN_URDF, "rt/model/h1_2_bimanual.urdf (embedded)")
+        Self::parse(OWN_URDF, "rt/model/urdf/h1_2_bimanual.urdf (embedded)")
     }
 
     /// A model from URDF text.
