@@ -180,7 +180,7 @@ fn run(
 
     let model = rig::model()?;
     let goal = rig::goal(&model)?;
-    let mut robot = FakeRobot::new(&model);
+    let mut robot = FakeRobot::with_object(&model, rig::FakeObject::DEFAULT_BOX);
     let grasp_at = settings.warmup + 10;
     let mut result = E2e {
         state_to_command_ns: Vec::with_capacity(settings.steps),
@@ -214,7 +214,7 @@ fn run(
             continue;
         };
         let received_ns = monotonic_now_ns();
-        robot.follow(&command.position_rad);
+        robot.follow_rad(&command.position_rad);
         if step < settings.warmup {
             continue;
         }

@@ -1,108 +1,19 @@
-//! The executor driven in-process by a kinematic stand-in for the robot, through every stage
-//! of a grasp: shared by the criterion bench (`benches/executor.rs`), the cycle-cost table and
-//! the lock-step end-to-end measurement.
-//!
-//! The stand-in follows `rt/tests/executor.rs`: joints jump to the command; an arm whose
-//! commanded palm would enter the slab |y| < 0.2 m stays put (the box blocks it, so the
-//! squeeze ends); a finger past 0.6 rad feels a force growing with the overshoot (so the
-//! finger close ends on contact).
+//! The executor driven in-process by the kinematic stand-in robot of `bdg_rt::testkit`, through
+//! every stage of a grasp: shared by the criterion bench (`benches/executor.rs`), the cycle-cost
+//! table and the lock-step end-to-end measurement. The stand-in is the one the executor's own
+//! tests use: the default box blocks the palms (so the squeeze ends), the fingers feel it (so
+//! the finger stage ends), and its weight on the palms passes the load check (so Done comes).
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_model::{arm_q, RobotModel};
+use bdg_model::RobotModel;
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation};
-use nalgebra::Vector3;
-use shm_schema::{
-    grasp_flags, ExecutorState, GraspSet, HandSense, JointState, Side, Zeroable, DOF,
-};
+pub use bdg_rt::testkit::{grasp_set, FakeObject, FakeRobot};
+use shm_schema::{ExecutorState, GraspSet, HandSense, JointState, DOF};
 
 use crate::BenchError;
 
-/// Half the width of the box between the palms, m.
-pub const WALL_HALF_WIDTH_M: f64 = 0.2;
-/// Finger angle at which the fake contact starts, rad.
-pub const CONTACT_ANGLE_RAD: f64 = 0.6;
-
-/// Kinematic robot: see the module doc.
-#[derive(Clone, Debug)]
-pub struct FakeRobot {
-    model: RobotModel,
-    position_rad: [f64; DOF],
-    seq: u64,
-}
-
-impl FakeRobot {
-    /// At the zero pose.
-    pub fn new(model: &RobotModel) -> Self {
-        FakeRobot {
-            model: model.clone(),
-            position_rad: [0.0; DOF],
-            seq: 0,
-        }
-    }
-
-    /// Move toward `command_rad` (blocked arms stay).
-    pub fn follow(&mut self, command_rad: &[f64; DOF]) {
-        for side in Side::BOTH {
-            let palm = self
-                .model
-                .arm(side)
-                .palm_pose(&arm_q(side, command_rad))
-                .translation
-                .vector;
-            if palm.y.abs() >= WALL_HALF_WIDTH_M {
-                for index in side.arm() {
-                    self.position_rad[index] = command_rad[index];
-                }
-            }
-            for index in side.hand() {
-                self.position_rad[index] = command_rad[index];
-            }
-        }
-    }
-
-    /// The next measurement (new seq), unstamped.
-    pub fn state(&mut self) -> (JointState, HandSense) {
-        self.seq += 1;
-        let mut state = JointState::zeroed();
-        state.header.seq = self.seq;
-        state.position_rad = self.position_rad;
-        let mut sense = HandSense::zeroed();
-        sense.header.seq = self.seq;
-        for side in Side::BOTH {
-            for actuator in 0..5 {
-                let angle = self.position_rad[side.hand().start + actuator];
-                sense.force_n[side.index()][actuator] =
-                    (20.0 * (angle - CONTACT_ANGLE_RAD)).max(0.0);
-            }
-        }
-        (state, sense)
-    }
-}
-
-/// The 40 cm wide box of the integration tests, in front of the torso.
-pub fn hug_target() -> HugTarget {
-    HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: WALL_HALF_WIDTH_M,
-        half_height_m: 0.125,
-    }
-}
-
-/// The analytic two-palm grasp of [`hug_target`].
+/// The analytic two-palm grasp of the stand-in's default box.
 pub fn goal(model: &RobotModel) -> Result<[f64; DOF], BenchError> {
-    analytic_grasp(model, &hug_target(), &HugShape::default())
-        .map_err(|error| BenchError::Model(error.to_string()))
-}
-
-/// A one-candidate grasp set.
-pub fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
-    let mut set = GraspSet::zeroed();
-    set.header.seq = seq;
-    set.count = 1;
-    set.candidates[0].joints_rad = *goal;
-    set.candidates[0].flags = grasp_flags::VALID;
-    set.candidates[0].score = 1.0;
-    set
+    bdg_rt::testkit::default_box_goal(model).map_err(|error| BenchError::Model(error.to_string()))
 }
 
 /// The robot model the stack uses by default.
@@ -128,7 +39,7 @@ impl Rig {
     pub fn new(model: &RobotModel) -> Result<Self, BenchError> {
         let executor = Executor::new(model, ExecutorConfig::default())
             .map_err(|error| BenchError::Model(error.to_string()))?;
-        let mut robot = FakeRobot::new(model);
+        let mut robot = FakeRobot::with_object(model, FakeObject::DEFAULT_BOX);
         let (state, sense) = robot.state();
         Ok(Rig {
             executor,
@@ -151,9 +62,7 @@ impl Rig {
 
     /// Let the robot follow `out` and prepare the next measurement.
     pub fn advance(&mut self, out: &CommandOut) {
-        if out.valid {
-            self.robot.follow(&out.position_rad);
-        }
+        self.robot.follow(out);
         let (state, sense) = self.robot.state();
         self.state = state;
         self.sense = sense;
@@ -200,7 +109,7 @@ pub fn run_episode(
                     break;
                 }
             }
-            ExecutorState::Fault => break,
+            ExecutorState::Fault | ExecutorState::Failed => break,
             _ => {}
         }
     }

@@ -1,8 +1,6 @@
 //! The DDPM noise schedule (Ho et al. 2020): linear β from `beta_start` to `beta_end` over T
 //! steps, with the derived quantities the ε-prediction sampler needs at each step.
 
-use shm_schema::{DOF, JOINT_LIMITS};
-
 /// A schedule parameter that makes no sense.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScheduleError {
@@ -112,25 +110,6 @@ impl NoiseSchedule {
     }
 }
 
-/// Clip a sampled joint vector to the joint limits (NaN goes to the middle of the range), so
-/// what leaves inference always passes the executor's goal validation. Returns how many values
-/// were changed.
-pub fn clip_to_joint_limits(joints_rad: &mut [f64; DOF]) -> usize {
-    let mut changed = 0;
-    for (value, limit) in joints_rad.iter_mut().zip(JOINT_LIMITS.iter()) {
-        let clipped = if value.is_finite() {
-            value.clamp(limit.lower_rad, limit.upper_rad)
-        } else {
-            0.5 * (limit.lower_rad + limit.upper_rad)
-        };
-        if clipped.to_bits() != value.to_bits() {
-            changed += 1;
-        }
-        *value = clipped;
-    }
-    changed
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -171,16 +150,5 @@ mod tests {
         assert!(NoiseSchedule::linear(10, 0.0, 0.02).is_err());
         assert!(NoiseSchedule::linear(10, 0.03, 0.02).is_err());
         assert!(NoiseSchedule::linear(10, 1e-4, f64::NAN).is_err());
-    }
-
-    #[test]
-    fn clipping_brings_every_value_inside_its_limits() {
-        let mut joints = [10.0; DOF];
-        joints[0] = f64::NAN;
-        joints[5] = 0.1;
-        let changed = clip_to_joint_limits(&mut joints);
-        assert_eq!(changed, DOF - 1);
-        assert!(shm_schema::validate_goal(&joints).is_ok());
-        assert_eq!(joints[5], 0.1);
     }
 }

@@ -3,91 +3,11 @@
 
 mod common;
 
-use bdg_model::grasp::{palm_on_face, HugShape};
 use bdg_model::{arm_q, RobotModel};
-use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation, StageSwitches};
-use common::{goal, grasp_set, hug_target, FakeRobot};
+use bdg_rt::executor::{ExecutorConfig, Observation, StageSwitches};
+use common::{goal, grasp_set, rearm, FakeObject, Rig};
 use proptest::prelude::*;
-use shm_schema::{
-    CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, JointState, OperatorCommand,
-    OperatorCommandKind, ReasonCode, Side, Zeroable, DOF, JOINT_LIMITS,
-};
-
-struct Rig {
-    executor: Executor,
-    robot: FakeRobot,
-    last: Option<CommandOut>,
-    visited: Vec<ExecutorState>,
-}
-
-impl Rig {
-    fn new(config: ExecutorConfig) -> Self {
-        let model = RobotModel::own().expect("own model");
-        Rig {
-            executor: Executor::new(&model, config).expect("valid config"),
-            robot: FakeRobot::new(&model),
-            last: None,
-            visited: Vec::new(),
-        }
-    }
-
-    /// One cycle with fresh robot state and optional goal / operator command.
-    fn cycle(
-        &mut self,
-        grasp: Option<&GraspSet>,
-        operator: Option<&OperatorCommand>,
-    ) -> CommandOut {
-        let (state, sense) = self.robot.state();
-        self.cycle_with(&state, &sense, grasp, operator)
-    }
-
-    fn cycle_with(
-        &mut self,
-        state: &JointState,
-        sense: &HandSense,
-        grasp: Option<&GraspSet>,
-        operator: Option<&OperatorCommand>,
-    ) -> CommandOut {
-        let out = self.executor.step(&Observation {
-            joint_state: Some(state),
-            hand_sense: Some(sense),
-            grasp_set: grasp,
-            operator,
-        });
-        if let Some(previous) = self.last {
-            assert!(
-                self.executor
-                    .envelope()
-                    .admits(&previous.position_rad, &out.position_rad),
-                "command left the safety envelope in {:?}",
-                out.state
-            );
-        }
-        if out.valid {
-            self.last = Some(out);
-        }
-        if self.visited.last() != Some(&out.state) {
-            self.visited.push(out.state);
-        }
-        self.robot.follow(&out);
-        out
-    }
-
-    fn run_until(&mut self, state: ExecutorState, max_cycles: usize) -> bool {
-        for _ in 0..max_cycles {
-            if self.cycle(None, None).state == state {
-                return true;
-            }
-        }
-        false
-    }
-
-    fn status(&self) -> ExecutorStatus {
-        let mut status = ExecutorStatus::zeroed();
-        self.executor.fill_status(&mut status);
-        status
-    }
-}
+use shm_schema::{CommandMode, ExecutorState, ReasonCode, Side, DOF, JOINT_LIMITS};
 
 #[test]
 fn nothing_is_commanded_before_the_first_robot_state() {
@@ -99,8 +19,7 @@ fn nothing_is_commanded_before_the_first_robot_state() {
 
 #[test]
 fn full_grasp_visits_every_stage_in_order_and_ends_done() {
-    let mut rig = Rig::new(ExecutorConfig::default());
-    rig.robot.wall_half_width_m = Some(0.2);
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
     rig.cycle(None, None);
     rig.cycle(Some(&grasp_set(&goal(), 1)), None);
     assert!(
@@ -126,6 +45,19 @@ fn full_grasp_visits_every_stage_in_order_and_ends_done() {
     let status = rig.status();
     assert_eq!(status.goal_seq, 1);
     assert_eq!(status.fault.code(), ReasonCode::None);
+    // Done because the load check felt the box: both palms in contact, its weight (2 kg) on
+    // the palms from the joint torques.
+    assert!(rig.robot.carrying());
+    assert!(
+        status.palm_contact_raw.iter().all(|&raw| raw > 300),
+        "{status:?}"
+    );
+    let weight_n = FakeObject::DEFAULT_BOX.mass_kg * 9.81;
+    assert!(
+        (status.carried_load_n - weight_n).abs() < 0.05,
+        "carried {} N",
+        status.carried_load_n
+    );
     // The squeeze left both palms pressing into the wall and the lift raised them.
     let command = rig.executor.command_rad();
     let model = RobotModel::own().expect("own model");
@@ -137,7 +69,7 @@ fn full_grasp_visits_every_stage_in_order_and_ends_done() {
             .vector;
         assert!(palm.y.abs() < 0.2 - 0.015, "{side:?} palm y {}", palm.y);
         assert!(
-            palm.z > hug_target().centroid_in_torso.z + 0.05,
+            palm.z > 0.5 * FakeObject::DEFAULT_BOX.top_z_m + 0.05,
             "{side:?} palm z {}",
             palm.z
         );
@@ -190,12 +122,7 @@ fn stale_state_faults_within_two_cycles() {
         assert!((now - before).abs() <= bound * 2.0 + 1e-12);
     }
     // A re-arm with fresh state returns to Idle.
-    let rearm = OperatorCommand {
-        header: Default::default(),
-        command: OperatorCommandKind::Rearm as u32,
-        reserved: 0,
-    };
-    assert_eq!(rig.cycle(None, Some(&rearm)).state, ExecutorState::Idle);
+    assert_eq!(rig.cycle(None, Some(&rearm())).state, ExecutorState::Idle);
 }
 
 #[test]
@@ -238,13 +165,8 @@ fn rearm_without_fresh_state_is_refused() {
         rig.cycle_with(&state, &sense, None, None);
     }
     assert_eq!(rig.executor.state(), ExecutorState::Fault);
-    let rearm = OperatorCommand {
-        header: Default::default(),
-        command: OperatorCommandKind::Rearm as u32,
-        reserved: 0,
-    };
     assert_eq!(
-        rig.cycle_with(&state, &sense, None, Some(&rearm)).state,
+        rig.cycle_with(&state, &sense, None, Some(&rearm())).state,
         ExecutorState::Fault
     );
 }
@@ -277,7 +199,7 @@ fn out_of_range_goal_is_rejected_naming_joint_value_and_limit() {
     assert_eq!(
         status.last_rejection.to_string(),
         format!(
-            "goal joint right_elbow_joint = 3.400 rad is above its limit 3.180 rad (cycle {})",
+            "goal joint right_elbow_joint = 3.400 rad is above its limit 3.180 rad (in Idle, cycle {})",
             status.last_rejection.cycle
         )
     );
@@ -319,11 +241,33 @@ fn measured_joint_far_outside_its_limits_faults() {
     state.position_rad[3] = JOINT_LIMITS[3].upper_rad + 0.5;
     let out = rig.cycle_with(&state, &sense, None, None);
     assert_eq!(out.state, ExecutorState::Fault);
-    assert_eq!(rig.executor.fault().code(), ReasonCode::MeasuredOutOfLimits);
+    let fault = rig.executor.fault();
+    assert_eq!(fault.code(), ReasonCode::MeasuredOutOfLimits);
+    assert_eq!(fault.joint, 3);
+    assert_eq!(fault.limit, JOINT_LIMITS[3].upper_rad);
+    assert_eq!(fault.stage(), Some(ExecutorState::Idle));
+    assert!(
+        fault.to_string().starts_with(&format!(
+            "measured joint left_elbow_joint = {:.3} rad is past its limit {:.3} rad",
+            JOINT_LIMITS[3].upper_rad + 0.5,
+            JOINT_LIMITS[3].upper_rad
+        )),
+        "{fault}"
+    );
+    // The same joint value as NaN is corrupt data, not a robot out of range: dropped, counted.
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    let (mut state, sense) = rig.robot.state();
+    state.position_rad[3] = f64::NAN;
+    assert_eq!(
+        rig.cycle_with(&state, &sense, None, None).state,
+        ExecutorState::Idle
+    );
+    assert_eq!(rig.status().rejected_robot_messages, 1);
 }
 
 #[test]
-fn disabled_refinement_skips_squeeze_and_finger_close() {
+fn disabled_refinement_skips_squeeze_and_finger_close_and_without_contact_fails() {
     let mut rig = Rig::new(ExecutorConfig {
         stages: StageSwitches {
             squeeze: false,
@@ -334,10 +278,16 @@ fn disabled_refinement_skips_squeeze_and_finger_close() {
     });
     rig.cycle(None, None);
     rig.cycle(Some(&grasp_set(&goal(), 1)), None);
-    assert!(rig.run_until(ExecutorState::Done, 3000));
+    // Nothing between the palms: the lift carries nothing, and says so.
+    assert_eq!(
+        rig.run_until_any(&[ExecutorState::Done, ExecutorState::Failed], 3000),
+        Some(ExecutorState::Failed)
+    );
     assert!(!rig.visited.contains(&ExecutorState::Squeeze));
     assert!(!rig.visited.contains(&ExecutorState::FingerClose));
     assert!(rig.visited.contains(&ExecutorState::Lift));
+    assert!(!rig.visited.contains(&ExecutorState::Done));
+    assert_eq!(rig.executor.fault().code(), ReasonCode::NoLoad);
 }
 
 #[test]
@@ -348,28 +298,39 @@ fn squeeze_that_meets_nothing_faults_after_its_travel_limit() {
     assert!(rig.run_until(ExecutorState::Fault, 3000));
     assert!(rig.visited.contains(&ExecutorState::Squeeze));
     let fault = rig.executor.fault();
-    assert_eq!(fault.code(), ReasonCode::StageTimeout);
-    assert_eq!(fault.joint, ExecutorState::Squeeze as u32);
+    assert_eq!(fault.code(), ReasonCode::SqueezeOutOfTravel);
+    assert_eq!(fault.stage(), Some(ExecutorState::Squeeze));
+    assert!(fault.side().is_some());
+    let config = ExecutorConfig::default();
+    assert!(fault.value >= config.squeeze_max_travel_m);
+    assert_eq!(fault.limit, config.squeeze_max_travel_m);
+    let text = fault.to_string();
+    assert!(
+        text.contains("palm's command travelled") && text.contains(" m ") && !text.contains(" s"),
+        "{text}"
+    );
 }
 
 #[test]
 fn stuck_finger_times_out_with_a_clear_reason() {
-    let mut rig = Rig::new(ExecutorConfig::default());
-    rig.robot.wall_half_width_m = Some(0.2);
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
     rig.robot.stuck_finger = Some(Side::Right.hand().start + 2);
     rig.cycle(None, None);
     rig.cycle(Some(&grasp_set(&goal(), 1)), None);
     assert!(rig.run_until(ExecutorState::Fault, 3000));
     let fault = rig.executor.fault();
     assert_eq!(fault.code(), ReasonCode::StageTimeout);
-    assert_eq!(fault.joint, ExecutorState::FingerClose as u32);
-    assert!(fault.to_string().contains("FingerClose"), "{fault}");
+    assert_eq!(fault.stage(), Some(ExecutorState::FingerClose));
+    assert!(fault.to_string().contains("FingerClose ran"), "{fault}");
+    assert!(
+        fault.to_string().contains(" s, past its timeout"),
+        "{fault}"
+    );
 }
 
 #[test]
 fn force_above_the_ceiling_faults() {
-    let mut rig = Rig::new(ExecutorConfig::default());
-    rig.robot.wall_half_width_m = Some(0.2);
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
     rig.cycle(None, None);
     rig.cycle(Some(&grasp_set(&goal(), 1)), None);
     assert!(rig.run_until(ExecutorState::FingerClose, 3000));
@@ -382,17 +343,6 @@ fn force_above_the_ceiling_faults() {
         rig.executor.fault().joint,
         (Side::Left.hand().start + 3) as u32
     );
-}
-
-#[test]
-fn palm_on_face_poses_are_what_the_goal_reaches() {
-    let model = RobotModel::own().expect("own model");
-    let goal = goal();
-    for side in Side::BOTH {
-        let reached = model.arm(side).palm_pose(&arm_q(side, &goal));
-        let wanted = palm_on_face(side, &hug_target(), &HugShape::default());
-        assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
-    }
 }
 
 /// One robot-side disturbance per cycle.
@@ -423,8 +373,7 @@ proptest! {
     fn no_command_leaves_the_limits_or_the_step_bound(
         script in proptest::collection::vec(disturbance(), 1..300),
     ) {
-        let mut rig = Rig::new(ExecutorConfig::default());
-        rig.robot.wall_half_width_m = Some(0.2);
+        let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
         let good_goal = goal();
         let mut seq = 1;
         for (cycle, item) in script.iter().enumerate() {
@@ -445,13 +394,7 @@ proptest! {
                     grasp = Some(grasp_set(&goal, seq));
                     seq += 1;
                 }
-                Disturbance::Rearm => {
-                    operator = Some(OperatorCommand {
-                        header: Default::default(),
-                        command: OperatorCommandKind::Rearm as u32,
-                        reserved: 0,
-                    });
-                }
+                Disturbance::Rearm => operator = Some(rearm()),
             }
             if cycle == 1 {
                 grasp = Some(grasp_set(&good_goal, seq));

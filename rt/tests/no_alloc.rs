@@ -1,14 +1,21 @@
 //! The real-time loop never touches the heap: a counting global allocator watches the thread
 //! that runs the real cycle body (`bdg_rt::driver::drive` → `CycleRunner::run_once` → the real
 //! `Executor`, over real iceoryx2 ports) and must see zero allocations, reallocations and frees
-//! once the loop is warm.
+//! once the loop is warm — through every executor state: the stand-in robot
+//! (`bdg_rt::testkit`) blocks the palms at the box's faces, raises finger forces and palm
+//! contact on touch, carries the box's weight, drops it on request, so the lock-step test runs
+//! Idle → … → Done, then Failed (the box slipped out), then Fault (an operator abort).
+//!
+//! "Zero allocations" means: no call reaches the system allocator from the loop's thread.
+//! iceoryx2 0.10 allocates one 48-byte block per loaned sample; `bdg-rt` (and this test) serve
+//! it from `RtAllocator`'s fixed, lock-free pool on the loop's thread, and the test asserts the
+//! pool served exactly one block per publish — anything more would be the loop allocating.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
 use bdg_model::sched::RtStatusFields;
 use bdg_model::RobotModel;
 use bdg_rt::driver::{
@@ -16,11 +23,11 @@ use bdg_rt::driver::{
     RtAllocator, RtPorts,
 };
 use bdg_rt::executor::{Executor, ExecutorConfig};
-use nalgebra::Vector3;
+use bdg_rt::testkit::{default_box_goal, FakeObject, FakeRobot};
 use shm_schema::ports::{open_node, EventQos, Listener, Notifier, Publisher, Subscriber};
 use shm_schema::{
-    grasp_flags, source, ExecutorState, ExecutorStatus, GraspSet, HandSense, Header, JointCommand,
-    JointState, OperatorCommand, OperatorCommandKind, RgbdFrame, ServiceNames, Side, Zeroable, DOF,
+    source, ExecutorState, ExecutorStatus, GraspSet, HandSense, Header, JointCommand, JointState,
+    OperatorCommand, OperatorCommandKind, RgbdFrame, ServiceNames, Zeroable,
 };
 
 /// Counts calls into the system allocator made by one thread (the one under test), by kernel
@@ -135,23 +142,11 @@ fn unique_names(test: &str) -> ServiceNames {
 }
 
 fn hug_goal(model: &RobotModel) -> GraspSet {
-    // The same box as rt/tests/executor.rs.
-    let target = HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: 0.2,
-        half_height_m: 0.125,
-    };
-    let goal = analytic_grasp(model, &target, &HugShape::default()).expect("the hug is reachable");
-    let mut set = GraspSet::zeroed();
-    set.count = 1;
-    set.candidates[0].joints_rad = goal;
-    set.candidates[0].flags = grasp_flags::VALID;
-    set.candidates[0].score = 1.0;
-    set
+    let goal = default_box_goal(model).expect("the hug is reachable");
+    GraspSet::one_candidate(&goal, Header::default())
 }
 
-/// Kinematic robot over real ports: joints go where commanded, a finger closed past 0.6 rad
-/// feels a force growing with the overshoot.
+/// The stand-in robot over real ports.
 struct Robot {
     state: Publisher<JointState>,
     sense: Publisher<HandSense>,
@@ -161,14 +156,19 @@ struct Robot {
     status: Subscriber<ExecutorStatus>,
     grasp: Publisher<GraspSet>,
     operator: Publisher<OperatorCommand>,
-    position_rad: [f64; DOF],
-    seq: u64,
+    fake: FakeRobot,
+    state_message: JointState,
+    sense_message: HandSense,
     last_command: JointCommand,
     last_status: ExecutorStatus,
 }
 
 impl Robot {
-    fn open(node: &shm_schema::ports::Node<shm_schema::ports::Ipc>, names: &ServiceNames) -> Self {
+    fn open(
+        node: &shm_schema::ports::Node<shm_schema::ports::Ipc>,
+        names: &ServiceNames,
+        model: &RobotModel,
+    ) -> Self {
         Robot {
             state: Publisher::for_topic(node, names).expect("state publisher"),
             sense: Publisher::for_topic(node, names).expect("sense publisher"),
@@ -180,48 +180,54 @@ impl Robot {
             status: Subscriber::for_topic(node, names).expect("status subscriber"),
             grasp: Publisher::for_topic(node, names).expect("grasp publisher"),
             operator: Publisher::for_topic(node, names).expect("operator publisher"),
-            position_rad: [0.0; DOF],
-            seq: 0,
+            fake: FakeRobot::with_object(model, FakeObject::DEFAULT_BOX),
+            state_message: JointState::zeroed(),
+            sense_message: HandSense::zeroed(),
             last_command: JointCommand::zeroed(),
             last_status: ExecutorStatus::zeroed(),
         }
     }
 
+    fn seq(&self) -> u64 {
+        self.fake.seq
+    }
+
     /// Publish the state for this instant (both streams before the event).
     fn publish_state(&mut self) {
-        self.seq += 1;
-        let (seq, position) = (self.seq, self.position_rad);
+        self.fake
+            .fill(&mut self.state_message, &mut self.sense_message);
+        let header = Header::now(self.fake.seq, source::SIMULATOR);
+        self.state_message.header = header;
+        self.sense_message.header = header;
         self.state
-            .publish_in_place(|state| {
-                state.header = Header::now(seq, source::SIMULATOR);
-                state.position_rad = position;
-            })
+            .publish(&self.state_message)
             .expect("publish state");
         self.sense
-            .publish_in_place(|sense| {
-                sense.header = Header::now(seq, source::SIMULATOR);
-                for side in Side::BOTH {
-                    for actuator in 0..5 {
-                        let angle = position[side.hand().start + actuator];
-                        sense.force_n[side.index()][actuator] = (20.0 * (angle - 0.6)).max(0.0);
-                    }
-                }
-            })
+            .publish(&self.sense_message)
             .expect("publish sense");
     }
 
-    /// Take the newest command and status; joints follow the command.
+    /// Take the newest command and status; the stand-in follows the command.
     fn follow(&mut self) {
         if self
             .command
             .latest_into(&mut self.last_command)
             .expect("receive command")
         {
-            self.position_rad = self.last_command.position_rad;
+            self.fake.follow_rad(&self.last_command.position_rad);
         }
         self.status
             .latest_into(&mut self.last_status)
             .expect("receive status");
+    }
+
+    fn send_operator(&mut self, seq: u64, kind: OperatorCommandKind) {
+        self.operator
+            .publish_in_place(|command| {
+                command.header = Header::now(seq, source::LAUNCHER);
+                command.command = kind as u32;
+            })
+            .expect("publish operator command");
     }
 }
 
@@ -232,7 +238,7 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
     let goal = hug_goal(&model);
     let robot_node = open_node("no-alloc-robot").expect("robot node");
     let rt_node = open_node("no-alloc-rt").expect("rt node");
-    let mut robot = Robot::open(&robot_node, &names);
+    let mut robot = Robot::open(&robot_node, &names, &model);
 
     let executor = Executor::new(&model, ExecutorConfig::default()).expect("executor");
     let ports = RtPorts::open(&rt_node, &names, true).expect("rt ports");
@@ -266,40 +272,47 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
         cycle(&mut robot, &mut runner, &mut pacing);
     }
     assert_eq!(
-        robot.last_command.state_seq, robot.seq,
+        robot.last_command.state_seq,
+        robot.seq(),
         "lock-step command answers the state"
     );
 
+    // The script, decided by what the executor reports: a goal; at Done the box slips out
+    // (→ Failed); Rearm; a second goal; an operator abort in its hold (→ Fault); Rearm.
     let mut visited = [false; ExecutorState::ALL.len()];
-    let (grasps_sent, measured) = measure(|| {
-        let mut grasps_sent = 0u64;
-        let mut rearmed = false;
-        for i in 0..1500u64 {
-            // A goal arrives (planning runs inside the cycle), and again after a re-arm.
-            if i == 5 || (rearmed && grasps_sent == 1) {
-                grasps_sent += 1;
-                let mut set = goal;
-                set.header = Header::now(grasps_sent, source::LAUNCHER);
-                robot.grasp.publish(&set).expect("publish goal");
-            }
-            if robot.last_status.state == ExecutorState::Fault as u32 && !rearmed {
-                rearmed = true;
-                robot
-                    .operator
-                    .publish_in_place(|command| {
-                        command.header = Header::now(1, source::LAUNCHER);
-                        command.command = OperatorCommandKind::Rearm as u32;
-                    })
-                    .expect("publish rearm");
+    let (sent, measured) = measure(|| {
+        let mut sent = Sent::default();
+        for _ in 0..CYCLES {
+            let state = ExecutorState::from_u32(robot.last_status.state);
+            match state {
+                Some(ExecutorState::Idle) if sent.goals == sent.rearms && sent.goals < 2 => {
+                    sent.goals += 1;
+                    let mut set = goal;
+                    set.header = Header::now(sent.goals, source::LAUNCHER);
+                    robot.grasp.publish(&set).expect("publish goal");
+                }
+                Some(ExecutorState::Done) if sent.drops == 0 => {
+                    sent.drops += 1;
+                    robot.fake.drop_object();
+                }
+                Some(ExecutorState::Hold) if sent.goals == 2 && sent.aborts == 0 => {
+                    sent.aborts += 1;
+                    robot.send_operator(sent.operator_seq(), OperatorCommandKind::Abort);
+                }
+                Some(ExecutorState::Failed | ExecutorState::Fault) if sent.rearms < sent.goals => {
+                    sent.rearms += 1;
+                    robot.fake.restore_object();
+                    robot.send_operator(sent.operator_seq(), OperatorCommandKind::Rearm);
+                }
+                _ => {}
             }
             cycle(&mut robot, &mut runner, &mut pacing);
             if let Some(state) = ExecutorState::from_u32(robot.last_status.state) {
                 visited[state as usize] = true;
             }
         }
-        (grasps_sent, rearmed)
+        sent
     });
-    let (grasps_sent, rearmed) = grasps_sent;
 
     assert_eq!(
         measured.heap,
@@ -308,32 +321,51 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
         runner.counters()
     );
     // Exactly iceoryx2's one block per loan came from the pool: 2 robot and 2 executor
-    // publishes a cycle, the goals and the re-arm. Anything more would be the loop allocating.
+    // publishes a cycle, the goals and the operator commands. Anything more would be the loop
+    // allocating.
     assert_eq!(
         measured.pool_served,
-        4 * 1500 + grasps_sent + u64::from(rearmed),
-        "{measured:?}"
+        4 * CYCLES + sent.goals + sent.aborts + sent.rearms,
+        "{measured:?} {sent:?}"
     );
-    // The measured cycles really ran the loop through the grasp.
+    // The measured cycles really ran the loop through every state.
     let counters = runner.counters();
-    assert_eq!(counters.cycles, 1550);
-    assert_eq!(counters.commands_published, 1550);
+    assert_eq!(counters.cycles, 50 + CYCLES);
+    assert_eq!(counters.commands_published, 50 + CYCLES);
     assert_eq!(counters.port_errors, 0, "{:?}", runner.last_error());
-    assert!(grasps_sent >= 1 && counters.grasp_sets_received == grasps_sent);
-    for stage in [
-        ExecutorState::Approach,
-        ExecutorState::Insert,
-        ExecutorState::HandPreshape,
-        ExecutorState::Squeeze,
-    ] {
+    assert_eq!(counters.grasp_sets_received, sent.goals);
+    assert_eq!(
+        (sent.goals, sent.drops, sent.aborts, sent.rearms),
+        (2, 1, 1, 2),
+        "{sent:?}"
+    );
+    for state in ExecutorState::ALL {
         assert!(
-            visited[stage as usize],
-            "never reached {stage:?}: {visited:?}"
+            visited[state as usize],
+            "never reached {state:?}: {visited:?}"
         );
     }
-    assert_eq!(robot.last_status.cycle, 1550);
+    assert_eq!(robot.last_status.cycle, 50 + CYCLES);
     assert_eq!(robot.last_status.lock_step, 1);
-    assert_eq!(robot.last_command.state_seq, robot.seq);
+    assert_eq!(robot.last_command.state_seq, robot.seq());
+}
+
+/// Measured lock-step cycles: enough for two whole grasps and the re-arms.
+const CYCLES: u64 = 1500;
+
+/// What the lock-step test sent.
+#[derive(Debug, Default, Clone, Copy)]
+struct Sent {
+    goals: u64,
+    drops: u64,
+    aborts: u64,
+    rearms: u64,
+}
+
+impl Sent {
+    fn operator_seq(&self) -> u64 {
+        self.aborts + self.rearms
+    }
 }
 
 #[test]
@@ -353,13 +385,14 @@ fn wall_clock_cycles_allocate_nothing() {
         let done = Arc::clone(&robot_done);
         std::thread::spawn(move || {
             let node = open_node("no-alloc-robot-wall").expect("robot node");
-            let mut robot = Robot::open(&node, &names);
+            let model = RobotModel::own().expect("own model");
+            let mut robot = Robot::open(&node, &names, &model);
             while !done.load(Ordering::Relaxed) {
                 robot.publish_state();
                 robot.follow();
                 std::thread::sleep(Duration::from_millis(1));
             }
-            robot.seq
+            robot.seq()
         })
     };
 

@@ -1,6 +1,6 @@
-//! 10⁶ lock-step cycles of the executor against the kinematic robot, with random goals and
-//! random faults on every input: no panic, no command outside the safety envelope, and memory
-//! flat — after warm-up the executor allocates nothing at all.
+//! 10⁶ lock-step cycles of the executor against the kinematic robot, with random goals, random
+//! faults on every input and objects that slip out: no panic, no command outside the safety
+//! envelope, and memory flat — after warm-up the executor allocates nothing at all.
 
 mod common;
 
@@ -9,12 +9,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use bdg_model::RobotModel;
 use bdg_rt::executor::{Executor, ExecutorConfig, Observation};
-use common::{goal, grasp_set, FakeRobot};
+use common::{goal, grasp_set, rearm, FakeObject, FakeRobot};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use shm_schema::{
-    ExecutorState, GraspSet, OperatorCommand, OperatorCommandKind, DOF, JOINT_LIMITS,
-};
+use shm_schema::{ExecutorState, GraspSet, DOF, JOINT_LIMITS};
 
 /// Counts allocations while `COUNTING` is on.
 struct CountingAllocator;
@@ -52,19 +50,15 @@ const CYCLES: u64 = 1_000_000;
 fn a_million_cycles_of_random_goals_and_faults_stay_in_the_envelope_without_allocating() {
     let model = RobotModel::own().expect("own model");
     let mut executor = Executor::new(&model, ExecutorConfig::default()).expect("config");
-    let mut robot = FakeRobot::new(&model);
-    robot.wall_half_width_m = Some(0.2);
+    let mut robot = FakeRobot::with_object(&model, FakeObject::DEFAULT_BOX);
     let good_goal = goal();
     let mut rng = ChaCha8Rng::seed_from_u64(0x50A4);
-    let rearm = OperatorCommand {
-        header: Default::default(),
-        command: OperatorCommandKind::Rearm as u32,
-        reserved: 0,
-    };
+    let rearm = rearm();
     let mut goal_seq = 0u64;
     let mut previous: Option<[f64; DOF]> = None;
     let mut done = 0u64;
     let mut faults = 0u64;
+    let mut failed = 0u64;
     let mut last_state = ExecutorState::Idle;
     // Built once: the loop below must not allocate.
     let mut set: GraspSet = grasp_set(&good_goal, 0);
@@ -86,6 +80,7 @@ fn a_million_cycles_of_random_goals_and_faults_stay_in_the_envelope_without_allo
             7 => sense.force_n[rng.random_range(0..2)][rng.random_range(0..5)] = 30.0,
             8 => sense.tactile[rng.random_range(0..2)][rng.random_range(0..1062)] = 9999,
             9 => state.position_rad[rng.random_range(0..DOF)] = rng.random_range(-6.0..6.0),
+            10 => robot.drop_object(),
             _ => {}
         }
         let mut goal_now = None;
@@ -105,7 +100,10 @@ fn a_million_cycles_of_random_goals_and_faults_stay_in_the_envelope_without_allo
                 }
                 goal_now = Some(&set);
             }
-            2..=4 => operator = Some(&rearm),
+            2..=4 => {
+                operator = Some(&rearm);
+                robot.restore_object();
+            }
             _ => {}
         }
         let out = executor.step(&Observation {
@@ -127,6 +125,7 @@ fn a_million_cycles_of_random_goals_and_faults_stay_in_the_envelope_without_allo
             match out.state {
                 ExecutorState::Done => done += 1,
                 ExecutorState::Fault => faults += 1,
+                ExecutorState::Failed => failed += 1,
                 _ => {}
             }
             last_state = out.state;
@@ -135,11 +134,15 @@ fn a_million_cycles_of_random_goals_and_faults_stay_in_the_envelope_without_allo
     }
     COUNTING.store(false, Ordering::SeqCst);
     let allocations = ALLOCATIONS.load(Ordering::SeqCst);
-    println!("{CYCLES} cycles: {done} grasps done, {faults} faults, {allocations} allocations");
+    println!(
+        "{CYCLES} cycles: {done} grasps done, {failed} failed (load lost or never carried), \
+         {faults} faults, {allocations} allocations"
+    );
     assert_eq!(allocations, 0, "the executor allocated during the soak");
     assert!(
         done > 0,
         "no grasp completed: the soak only exercised faults"
     );
     assert!(faults > 0, "no fault was provoked");
+    assert!(failed > 0, "no grasp lost its load");
 }

@@ -10,13 +10,17 @@
 pub mod layout;
 pub mod messages;
 pub mod ports;
+pub mod reason;
 pub mod services;
+pub mod sim_fault;
 pub mod tactile;
 pub mod validate;
 
 pub use layout::*;
 pub use messages::*;
+pub use reason::{Reason, ReasonCode};
 pub use services::ServiceNames;
+pub use sim_fault::*;
 pub use tactile::*;
 pub use validate::*;
 

@@ -4,6 +4,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::layout::{DOF, HAND_DOF};
+use crate::reason::Reason;
 use crate::tactile::TAXELS_PER_HAND;
 
 /// Who produced a message.
@@ -155,19 +156,24 @@ pub enum ExecutorState {
     Squeeze = 4,
     /// Each finger closes until force or touch.
     FingerClose = 5,
-    /// Palms up, keeping the squeeze.
+    /// Palms up, keeping the squeeze; then, palms still, the load check confirms the object
+    /// came along before anything later runs.
     Lift = 6,
     /// Keep still for the hold time.
     Hold = 7,
-    /// Grasp finished; holding the object.
+    /// Grasp finished; holding the object (still checked every cycle: a load that slips out
+    /// ends in Failed).
     Done = 8,
     /// Something went wrong; holding the last safe command until re-armed.
     Fault = 9,
+    /// The grasp ran but did not carry the object (no load after the lift, or the load lost in
+    /// the hold): arms and hands keep their last command; `fault` says why. Left by Rearm.
+    Failed = 10,
 }
 
 impl ExecutorState {
     /// Every state, in order.
-    pub const ALL: [ExecutorState; 10] = [
+    pub const ALL: [ExecutorState; 11] = [
         ExecutorState::Idle,
         ExecutorState::Approach,
         ExecutorState::Insert,
@@ -178,6 +184,7 @@ impl ExecutorState {
         ExecutorState::Hold,
         ExecutorState::Done,
         ExecutorState::Fault,
+        ExecutorState::Failed,
     ];
 
     /// Decode the wire value.
@@ -198,182 +205,8 @@ impl ExecutorState {
             ExecutorState::Hold => "Hold",
             ExecutorState::Done => "Done",
             ExecutorState::Fault => "Fault",
+            ExecutorState::Failed => "Failed",
         }
-    }
-}
-
-/// Why the executor faulted or rejected something. Kept as plain numbers so the real-time loop
-/// never formats text; [`core::fmt::Display`] renders it for people.
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ReasonCode {
-    /// Nothing wrong.
-    None = 0,
-    /// The robot's `JointState`/`HandSense` seq stopped advancing.
-    StaleRobotState = 1,
-    /// A joint value was NaN or infinite (`joint`, `value`).
-    NonFinite = 2,
-    /// A goal joint was below its lower limit (`joint`, `value`, `limit`).
-    BelowLimit = 3,
-    /// A goal joint was above its upper limit (`joint`, `value`, `limit`).
-    AboveLimit = 4,
-    /// A grasp set held no valid candidate.
-    NoValidCandidate = 5,
-    /// A grasp set's count was out of range (`value` = count).
-    BadCount = 6,
-    /// An actuator force passed the ceiling (`joint` = 26-index of the actuator, `value` N, `limit` N).
-    ForceCeiling = 7,
-    /// A stage ran past its timeout (`joint` = stage as u32, `value` s, `limit` s).
-    StageTimeout = 8,
-    /// A measured joint left its limits by more than the tolerance (`joint`, `value`, `limit`).
-    MeasuredOutOfLimits = 9,
-    /// The goal's palm poses could not be planned (IK failed; `value` = residual m).
-    PlanningFailed = 10,
-    /// A message's seq went backwards (`value` = seq received, `limit` = last seq).
-    SeqRegressed = 11,
-    /// A force or taxel value was out of the sensor's range (`joint` = 26-index, `value`).
-    SensorOutOfRange = 12,
-    /// An operator asked to abort.
-    OperatorAbort = 13,
-    /// A finger's force or taxel data stopped changing while it was commanded to move.
-    SensorDead = 14,
-}
-
-impl ReasonCode {
-    /// Decode the wire value.
-    pub fn from_u32(value: u32) -> Option<Self> {
-        use ReasonCode::*;
-        const ALL: [ReasonCode; 15] = [
-            None,
-            StaleRobotState,
-            NonFinite,
-            BelowLimit,
-            AboveLimit,
-            NoValidCandidate,
-            BadCount,
-            ForceCeiling,
-            StageTimeout,
-            MeasuredOutOfLimits,
-            PlanningFailed,
-            SeqRegressed,
-            SensorOutOfRange,
-            OperatorAbort,
-            SensorDead,
-        ];
-        ALL.get(value as usize).copied()
-    }
-}
-
-/// A reason with its evidence: which joint, which value, which limit.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-pub struct Reason {
-    /// A [`ReasonCode`] as u32.
-    pub code: u32,
-    /// Joint index in the 26-vector (or stage for timeouts); [`Reason::NO_JOINT`] when none.
-    pub joint: u32,
-    /// The offending value.
-    pub value: f64,
-    /// The limit it broke.
-    pub limit: f64,
-    /// Executor cycle at which it happened.
-    pub cycle: u64,
-}
-
-impl Reason {
-    /// `joint` value meaning "no particular joint".
-    pub const NO_JOINT: u32 = u32::MAX;
-
-    /// No reason.
-    pub const NONE: Reason = Reason {
-        code: ReasonCode::None as u32,
-        joint: Reason::NO_JOINT,
-        value: 0.0,
-        limit: 0.0,
-        cycle: 0,
-    };
-
-    /// Build one.
-    pub const fn new(code: ReasonCode, joint: u32, value: f64, limit: f64, cycle: u64) -> Self {
-        Reason {
-            code: code as u32,
-            joint,
-            value,
-            limit,
-            cycle,
-        }
-    }
-
-    /// The decoded code (unknown values read as `None`).
-    pub fn code(&self) -> ReasonCode {
-        ReasonCode::from_u32(self.code).unwrap_or(ReasonCode::None)
-    }
-
-    /// Whether there is a reason at all.
-    pub fn is_some(&self) -> bool {
-        self.code() != ReasonCode::None
-    }
-}
-
-impl core::fmt::Display for Reason {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        let joint = crate::layout::JOINT_NAMES
-            .get(self.joint as usize)
-            .copied()
-            .unwrap_or("-");
-        let (value, limit) = (self.value, self.limit);
-        match self.code() {
-            ReasonCode::None => write!(f, "no fault"),
-            ReasonCode::StaleRobotState => write!(
-                f,
-                "robot state stale: seq did not advance for {value:.0} cycles (limit {limit:.0})"
-            ),
-            ReasonCode::NonFinite => write!(f, "joint {joint} = {value} is not finite"),
-            ReasonCode::BelowLimit => write!(
-                f,
-                "goal joint {joint} = {value:.3} rad is below its limit {limit:.3} rad"
-            ),
-            ReasonCode::AboveLimit => write!(
-                f,
-                "goal joint {joint} = {value:.3} rad is above its limit {limit:.3} rad"
-            ),
-            ReasonCode::NoValidCandidate => write!(f, "grasp set holds no valid candidate"),
-            ReasonCode::BadCount => write!(
-                f,
-                "grasp set count {value:.0} is outside 1..={limit:.0}"
-            ),
-            ReasonCode::ForceCeiling => write!(
-                f,
-                "force on {joint} = {value:.2} N is above the ceiling {limit:.2} N"
-            ),
-            ReasonCode::StageTimeout => {
-                let stage = ExecutorState::from_u32(self.joint)
-                    .map(ExecutorState::name)
-                    .unwrap_or("?");
-                write!(f, "stage {stage} ran {value:.2} s, past its timeout {limit:.2} s")
-            }
-            ReasonCode::MeasuredOutOfLimits => write!(
-                f,
-                "measured joint {joint} = {value:.3} rad is outside its limits (by more than {limit:.3} rad)"
-            ),
-            ReasonCode::PlanningFailed => write!(
-                f,
-                "goal could not be planned: palm pose residual {value:.4} m (tolerance {limit:.4} m)"
-            ),
-            ReasonCode::SeqRegressed => write!(
-                f,
-                "message seq went backwards: {value:.0} after {limit:.0}"
-            ),
-            ReasonCode::SensorOutOfRange => {
-                write!(f, "sensor value {value} on {joint} is outside its range ±{limit}")
-            }
-            ReasonCode::OperatorAbort => write!(f, "aborted by the operator"),
-            ReasonCode::SensorDead => write!(f, "sensor on {joint} reads nothing while it moves"),
-        }?;
-        if self.code() != ReasonCode::None {
-            write!(f, " (cycle {})", self.cycle)?;
-        }
-        Ok(())
     }
 }
 
@@ -414,10 +247,23 @@ pub struct ExecutorStatus {
     pub rejected_goals: u64,
     /// Operator commands dropped by validation.
     pub rejected_operator_commands: u64,
-    /// Why the executor is in Fault (NONE otherwise).
+    /// Why the executor is in Fault or Failed (NONE otherwise).
     pub fault: Reason,
     /// Why the last rejected message was rejected.
     pub last_rejection: Reason,
+    /// Per candidate of the grasp set being executed (by index): why it was refused (not
+    /// flagged valid, invalid goal, not plannable); NONE for the one that runs and for those
+    /// ranked below it, which were not tried.
+    pub candidate_refusals: [Reason; MAX_GRASPS],
+    /// Candidates of that set refused before one could be planned.
+    pub candidates_refused: u32,
+    /// Keeps the layout explicit; always 0.
+    pub reserved_refusals: u32,
+    /// Largest taxel on each palm pad (`[left, right]`), raw: the contact the load check sees.
+    pub palm_contact_raw: [u32; 2],
+    /// Vertical load the palms carry, estimated from the arm joint torques, N (0 outside the
+    /// lift, hold and done).
+    pub carried_load_n: f64,
     /// SCHED_FIFO priority in effect, 0 when not real-time.
     pub rt_priority: i32,
     /// CPU core the loop is pinned to, -1 when unpinned.
@@ -467,6 +313,22 @@ pub struct GraspSet {
     pub reserved: u32,
     /// Candidates, the first `count` filled.
     pub candidates: [GraspCandidate; MAX_GRASPS],
+}
+
+impl GraspSet {
+    /// A set holding one candidate, flagged valid, with score 1 (the analytic grasp, tests).
+    pub fn one_candidate(joints_rad: &[f64; DOF], header: Header) -> Self {
+        let mut set = GraspSet::zeroed();
+        set.header = header;
+        set.count = 1;
+        set.candidates[0] = GraspCandidate {
+            joints_rad: *joints_rad,
+            score: 1.0,
+            flags: grasp_flags::VALID,
+            reserved: 0,
+        };
+        set
+    }
 }
 
 /// Most points in an [`ObjectCloud`].
@@ -652,165 +514,6 @@ pub struct OperatorCommand {
     pub reserved: u32,
 }
 
-/// Faults the simulator can inject (tests, drills). The simulator reads [`SimFault`] messages
-/// at the start of each 20 ms period and applies them from that period on, for
-/// `duration_periods` periods (0 = until a [`SimFaultKind::Clear`]). Several faults may be
-/// active at once (up to [`SIM_FAULT_SLOTS`]); `target` and `index` mean what each kind says.
-#[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SimFaultKind {
-    /// Clear every active fault: streams published normally again, stuck fingers released, the
-    /// object's friction restored. `target`, `index`, `value` and `duration_periods` unused.
-    Clear = 0,
-    /// Frozen robot state: the streams in `target` (a [`sim_fault_target`] stream bit set; 0 =
-    /// both) keep being published, and `robot_state_event` keeps firing, but with the seq and
-    /// values of the last message sent before the fault — a bridge whose input stopped updating.
-    FreezeState = 1,
-    /// Missing frames: the streams in `target` (stream bits; 0 = both) are not published at all;
-    /// with neither published, `robot_state_event` is not notified either (in lock-step such a
-    /// period runs no executor cycle). The seq keeps counting periods, so it jumps afterwards.
-    DropState = 2,
-    /// A non-finite JointState value: `target` = field ([`sim_fault_target::POSITION`],
-    /// `VELOCITY`, `EFFORT`), `index` = joint 0..26 in the 26-vector (or `ALL`); `value` must be
-    /// NaN or ±inf.
-    NonFiniteJointState = 3,
-    /// A non-finite HandSense actuator force: `target` = hand (0 left, 1 right, or `ALL`),
-    /// `index` = actuator 0..6 in hardware order (or `ALL`); `value` must be NaN or ±inf.
-    NonFiniteHandForce = 4,
-    /// A force spike: the actuator force of `target` = hand, `index` = actuator reads `value` N
-    /// (finite; above [`crate::HAND_FORCE_RANGE_N`] the executor rejects it as out of range).
-    ForceSpike = 5,
-    /// A dead tactile pad: every taxel of pad `index` (0..17 in [`crate::PADS`] order, or `ALL`
-    /// pads) of hand `target` (0, 1 or `ALL`) reads 0. Forces are unaffected.
-    DeadTactilePad = 6,
-    /// A stuck finger: the servo target of actuator `index` of hand `target` is frozen where
-    /// its set-point is, so the digit does not move; commands for it are ignored until the
-    /// fault ends. JointState reports where it really is.
-    StuckFinger = 7,
-    /// The object slips: the friction of every object collider becomes `value` (finite, ≥ 0),
-    /// combined with the other surface's by taking the smaller of the two.
-    ObjectSlip = 8,
-}
-
-impl SimFaultKind {
-    /// Every kind, in wire order.
-    pub const ALL: [SimFaultKind; 9] = [
-        SimFaultKind::Clear,
-        SimFaultKind::FreezeState,
-        SimFaultKind::DropState,
-        SimFaultKind::NonFiniteJointState,
-        SimFaultKind::NonFiniteHandForce,
-        SimFaultKind::ForceSpike,
-        SimFaultKind::DeadTactilePad,
-        SimFaultKind::StuckFinger,
-        SimFaultKind::ObjectSlip,
-    ];
-
-    /// Decode the wire value.
-    pub fn from_u32(value: u32) -> Option<Self> {
-        Self::ALL.get(value as usize).copied()
-    }
-
-    /// Name for logs and reports.
-    pub const fn name(self) -> &'static str {
-        match self {
-            SimFaultKind::Clear => "Clear",
-            SimFaultKind::FreezeState => "FreezeState",
-            SimFaultKind::DropState => "DropState",
-            SimFaultKind::NonFiniteJointState => "NonFiniteJointState",
-            SimFaultKind::NonFiniteHandForce => "NonFiniteHandForce",
-            SimFaultKind::ForceSpike => "ForceSpike",
-            SimFaultKind::DeadTactilePad => "DeadTactilePad",
-            SimFaultKind::StuckFinger => "StuckFinger",
-            SimFaultKind::ObjectSlip => "ObjectSlip",
-        }
-    }
-}
-
-/// Values of [`SimFault::target`] and [`SimFault::index`].
-pub mod sim_fault_target {
-    /// Every hand, joint, actuator or pad.
-    pub const ALL: u32 = u32::MAX;
-    /// Stream bit: `JointState`.
-    pub const JOINT_STATE: u32 = 1;
-    /// Stream bit: `HandSense`.
-    pub const HAND_SENSE: u32 = 2;
-    /// Both robot-state streams (what 0 means for the stream kinds).
-    pub const BOTH_STREAMS: u32 = JOINT_STATE | HAND_SENSE;
-    /// JointState field: `position_rad`.
-    pub const POSITION: u32 = 0;
-    /// JointState field: `velocity_rad_s`.
-    pub const VELOCITY: u32 = 1;
-    /// JointState field: `effort_nm`.
-    pub const EFFORT: u32 = 2;
-}
-
-/// Most faults the simulator keeps active at once.
-pub const SIM_FAULT_SLOTS: usize = 8;
-
-/// A fault for the simulator to inject (tests and drills only; the hardware bridges never
-/// subscribe to it). See [`SimFaultKind`] for what `target`, `index` and `value` mean.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-pub struct SimFault {
-    /// Header.
-    pub header: Header,
-    /// A [`SimFaultKind`] as u32.
-    pub kind: u32,
-    /// Hand, JointState field or stream bit set, by kind.
-    pub target: u32,
-    /// Joint, actuator or pad, by kind.
-    pub index: u32,
-    /// Keeps the layout explicit; always 0.
-    pub reserved: u32,
-    /// Injected value (NaN/±inf, N, friction coefficient), by kind.
-    pub value: f64,
-    /// Periods (20 ms each) the fault lasts from the period it is applied in; 0 = until cleared.
-    pub duration_periods: u64,
-}
-
-impl SimFault {
-    /// A fault of `kind` (header seq 0: set it before sending, or use [`SimFault::with_seq`]).
-    pub const fn new(
-        kind: SimFaultKind,
-        target: u32,
-        index: u32,
-        value: f64,
-        duration_periods: u64,
-    ) -> Self {
-        SimFault {
-            header: Header {
-                seq: 0,
-                stamp_ns: 0,
-                source: 0,
-                reserved: 0,
-            },
-            kind: kind as u32,
-            target,
-            index,
-            reserved: 0,
-            value,
-            duration_periods,
-        }
-    }
-
-    /// Clear every active fault.
-    pub const fn clear() -> Self {
-        SimFault::new(SimFaultKind::Clear, 0, 0, 0.0, 0)
-    }
-
-    /// This fault with a header stamped now.
-    pub fn with_seq(mut self, seq: u64, source: u32) -> Self {
-        self.header = Header::now(seq, source);
-        self
-    }
-
-    /// The decoded kind (None for an unknown wire value).
-    pub fn kind(&self) -> Option<SimFaultKind> {
-        SimFaultKind::from_u32(self.kind)
-    }
-}
-
 // SAFETY: every type below is #[repr(C)] and made only of integers, floats and arrays of them.
 unsafe impl Zeroable for Header {}
 unsafe impl Zeroable for JointState {}
@@ -823,30 +526,19 @@ unsafe impl Zeroable for ObjectCloud {}
 unsafe impl Zeroable for RgbdFrame {}
 unsafe impl Zeroable for ObjectTruth {}
 unsafe impl Zeroable for OperatorCommand {}
-unsafe impl Zeroable for SimFault {}
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn states_and_codes_round_trip_through_u32() {
+    fn states_round_trip_through_u32() {
         for state in ExecutorState::ALL {
             assert_eq!(ExecutorState::from_u32(state as u32), Some(state));
         }
-        assert_eq!(ExecutorState::from_u32(10), None);
-        for code in 0..15 {
-            assert_eq!(ReasonCode::from_u32(code).map(|c| c as u32), Some(code));
-        }
-        assert_eq!(ReasonCode::from_u32(99), None);
-    }
-
-    #[test]
-    fn reasons_name_the_joint_value_and_limit() {
-        let reason = Reason::new(ReasonCode::AboveLimit, 3, 3.4, 3.18, 12);
         assert_eq!(
-            reason.to_string(),
-            "goal joint left_elbow_joint = 3.400 rad is above its limit 3.180 rad (cycle 12)"
+            ExecutorState::from_u32(ExecutorState::ALL.len() as u32),
+            None
         );
     }
 
@@ -854,23 +546,10 @@ mod tests {
     fn zeroed_messages_are_all_zero() {
         let status = ExecutorStatus::zeroed();
         assert_eq!(status.cycle, 0);
-        assert_eq!(status.fault.code(), ReasonCode::None);
+        assert_eq!(status.fault.code(), crate::ReasonCode::None);
         let mut frame = Box::new(core::mem::MaybeUninit::<RgbdFrame>::uninit());
         let frame = RgbdFrame::zero_in_place(&mut frame);
         assert!(frame.depth_mm.iter().all(|&d| d == 0));
-    }
-
-    #[test]
-    fn sim_fault_kinds_round_trip_and_the_layout_is_packed() {
-        for kind in SimFaultKind::ALL {
-            assert_eq!(SimFaultKind::from_u32(kind as u32), Some(kind));
-        }
-        assert_eq!(SimFaultKind::from_u32(9), None);
-        assert_eq!(core::mem::size_of::<SimFault>(), 56);
-        let fault = SimFault::new(SimFaultKind::ForceSpike, 0, 3, 30.0, 5).with_seq(7, 6);
-        assert_eq!(fault.kind(), Some(SimFaultKind::ForceSpike));
-        assert_eq!(fault.header.seq, 7);
-        assert_eq!(SimFault::zeroed().kind(), Some(SimFaultKind::Clear));
     }
 
     #[test]

@@ -52,9 +52,10 @@ use iceoryx2::service::service_name::ServiceNameError;
 
 use crate::messages::{
     ExecutorStatus, GraspSet, HandSense, JointCommand, JointState, ObjectCloud, ObjectTruth,
-    OperatorCommand, RgbdFrame, SimFault, Zeroable,
+    OperatorCommand, RgbdFrame, Zeroable,
 };
 use crate::services::ServiceNames;
+use crate::sim_fault::SimFault;
 
 /// The iceoryx2 service flavour every process uses: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;

@@ -6,8 +6,9 @@
 
 use crate::layout::{DOF, HAND_DOF, JOINT_LIMITS, JOINT_NAMES};
 use crate::messages::{
-    grasp_flags, GraspSet, HandSense, JointState, Reason, ReasonCode, MAX_GRASPS,
+    grasp_flags, CommandMode, GraspSet, HandSense, JointCommand, JointState, MAX_GRASPS,
 };
+use crate::reason::{Reason, ReasonCode};
 use crate::tactile::{TAXELS_PER_HAND, TAXEL_MAX_RAW};
 
 /// Largest force an RH56DFTP actuator reports (FORCE_ACT range ±4000 gf), N.
@@ -89,6 +90,18 @@ pub enum ValidationError {
     /// A grasp set had no candidate flagged valid.
     #[error("grasp set holds no candidate flagged valid")]
     NoValidCandidate,
+    /// A candidate was not flagged valid by its producer.
+    #[error("candidate {candidate} is flagged invalid by its producer")]
+    FlaggedInvalid {
+        /// Index in the set.
+        candidate: usize,
+    },
+    /// A command's mode was not a known [`CommandMode`].
+    #[error("command mode {mode} is unknown (1 position, 2 hold)")]
+    UnknownMode {
+        /// The wire value.
+        mode: u32,
+    },
     /// A service prefix was malformed.
     #[error("service prefix must be 1-64 characters of letters, digits, '_', '-', '/'")]
     BadServicePrefix,
@@ -150,8 +163,18 @@ impl ValidationError {
             ValidationError::NoValidCandidate => {
                 Reason::new(ReasonCode::NoValidCandidate, none, 0.0, 0.0, cycle)
             }
+            ValidationError::FlaggedInvalid { candidate } => Reason::new(
+                ReasonCode::CandidateFlaggedInvalid,
+                none,
+                candidate as f64,
+                0.0,
+                cycle,
+            ),
+            ValidationError::UnknownMode { mode } => {
+                Reason::new(ReasonCode::Malformed, none, f64::from(mode), 0.0, cycle)
+            }
             ValidationError::BadServicePrefix => {
-                Reason::new(ReasonCode::NonFinite, none, f64::NAN, 0.0, cycle)
+                Reason::new(ReasonCode::Malformed, none, f64::NAN, 0.0, cycle)
             }
         }
     }
@@ -204,10 +227,24 @@ pub fn validate_goal(joints_rad: &[f64; DOF]) -> Result<(), ValidationError> {
 
 /// A measured joint state: finite everywhere, positions within limits widened by
 /// `tolerance_rad` (servos overshoot a little; the hardware reports slightly past its stops).
+/// Non-finite values are checked first in every field, so an error of kind
+/// [`ValidationError::NonFinite`] means "corrupt message" and a limit error means "a finite
+/// reading of a joint outside its range" — receivers treat the two differently (drop the
+/// message; or act on a robot that is really out of range).
 pub fn validate_joint_state(state: &JointState, tolerance_rad: f64) -> Result<(), ValidationError> {
-    check_positions("position", &state.position_rad, tolerance_rad)?;
+    check_finite("position", &state.position_rad)?;
     check_finite("velocity", &state.velocity_rad_s)?;
-    check_finite("effort", &state.effort_nm)
+    check_finite("effort", &state.effort_nm)?;
+    check_positions("position", &state.position_rad, tolerance_rad)
+}
+
+/// A joint command: a known mode, and targets finite and within the joint limits. Returns the
+/// mode.
+pub fn validate_joint_command(command: &JointCommand) -> Result<CommandMode, ValidationError> {
+    let mode = CommandMode::from_u32(command.mode)
+        .ok_or(ValidationError::UnknownMode { mode: command.mode })?;
+    check_positions("command", &command.position_rad, 0.0)?;
+    Ok(mode)
 }
 
 /// Hand sensing: forces finite and within the sensor's range, taxels within 12 bits.
@@ -238,43 +275,76 @@ pub fn validate_hand_sense(sense: &HandSense) -> Result<(), ValidationError> {
     Ok(())
 }
 
-/// A grasp set: count in range, and the best-scoring candidate flagged valid whose goal passes
-/// [`validate_goal`]. Returns its index. Candidates that fail are skipped; when none passes,
-/// the first failure of a valid-flagged candidate is returned (or NoValidCandidate).
-pub fn validate_grasp_set(set: &GraspSet) -> Result<usize, ValidationError> {
+/// The candidates of a grasp set that may be executed, best score first, and why each of the
+/// others may not. Fixed size: the executor builds one inside its cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RankedCandidates {
+    order: [u8; MAX_GRASPS],
+    executable: usize,
+    refusals: [Option<ValidationError>; MAX_GRASPS],
+}
+
+impl RankedCandidates {
+    /// Indices of the executable candidates, best score first (ties keep the set's order).
+    pub fn best_first(&self) -> &[u8] {
+        &self.order[..self.executable]
+    }
+
+    /// Why candidate `index` may not be executed (None when it may, or is out of range).
+    pub fn refusal(&self, index: usize) -> Option<ValidationError> {
+        self.refusals.get(index).copied().flatten()
+    }
+}
+
+/// A grasp set: count in range, and every candidate checked — flagged valid by its producer and
+/// its goal passing [`validate_goal`] — the executable ones ranked by score (a non-finite score
+/// ranks last). Fails when the count is out of range or no candidate is executable (then with
+/// the first valid-flagged candidate's goal error, or NoValidCandidate).
+pub fn validate_grasp_set(set: &GraspSet) -> Result<RankedCandidates, ValidationError> {
     if set.count == 0 || set.count as usize > MAX_GRASPS {
         return Err(ValidationError::BadCount {
             count: set.count,
             max: MAX_GRASPS,
         });
     }
-    let mut best: Option<(usize, f64)> = None;
-    let mut first_error = None;
+    let mut ranked = RankedCandidates {
+        order: [0; MAX_GRASPS],
+        executable: 0,
+        refusals: [None; MAX_GRASPS],
+    };
+    let mut first_goal_error = None;
+    let score_of = |index: usize| {
+        let score = set.candidates[index].score;
+        if score.is_finite() {
+            score
+        } else {
+            f64::NEG_INFINITY
+        }
+    };
     for (index, candidate) in set.candidates[..set.count as usize].iter().enumerate() {
         if candidate.flags & grasp_flags::VALID == 0 {
+            ranked.refusals[index] = Some(ValidationError::FlaggedInvalid { candidate: index });
             continue;
         }
-        match validate_goal(&candidate.joints_rad) {
-            Ok(()) => {
-                let score = if candidate.score.is_finite() {
-                    candidate.score
-                } else {
-                    f64::NEG_INFINITY
-                };
-                if best.is_none_or(|(_, best_score)| score > best_score) {
-                    best = Some((index, score));
-                }
-            }
-            Err(error) => {
-                first_error.get_or_insert(error);
-            }
+        if let Err(error) = validate_goal(&candidate.joints_rad) {
+            ranked.refusals[index] = Some(error);
+            first_goal_error.get_or_insert(error);
+            continue;
         }
+        // Insertion into the ranking: after every candidate scoring at least as high.
+        let score = score_of(index);
+        let mut slot = ranked.executable;
+        while slot > 0 && score_of(usize::from(ranked.order[slot - 1])) < score {
+            ranked.order[slot] = ranked.order[slot - 1];
+            slot -= 1;
+        }
+        ranked.order[slot] = index as u8;
+        ranked.executable += 1;
     }
-    match (best, first_error) {
-        (Some((index, _)), _) => Ok(index),
-        (None, Some(error)) => Err(error),
-        (None, None) => Err(ValidationError::NoValidCandidate),
+    if ranked.executable == 0 {
+        return Err(first_goal_error.unwrap_or(ValidationError::NoValidCandidate));
     }
+    Ok(ranked)
 }
 
 /// Freshness by sequence number: a message is new only if its seq is above the last accepted.
@@ -378,16 +448,80 @@ mod tests {
         bad.score = 9.0;
         let mut better = good;
         better.score = 0.9;
-        set.count = 3;
+        let mut unflagged = better;
+        unflagged.flags = 0;
+        unflagged.score = 5.0;
+        let mut nan_score = good;
+        nan_score.score = f64::NAN;
+        set.count = 6;
         set.candidates[0] = good;
         set.candidates[1] = bad;
         set.candidates[2] = better;
-        assert_eq!(validate_grasp_set(&set), Ok(2));
+        set.candidates[3] = unflagged;
+        set.candidates[4] = nan_score;
+        set.candidates[5] = good;
+        let ranked = validate_grasp_set(&set).expect("executable candidates");
+        // Best first; equal scores keep the set's order; a NaN score ranks last.
+        assert_eq!(ranked.best_first(), &[2, 0, 5, 4]);
+        assert!(matches!(
+            ranked.refusal(1),
+            Some(ValidationError::NonFinite { joint: 0, .. })
+        ));
+        assert_eq!(
+            ranked.refusal(3),
+            Some(ValidationError::FlaggedInvalid { candidate: 3 })
+        );
+        assert_eq!(ranked.refusal(0), None);
         set.count = 2;
         set.candidates[0].flags = 0;
         assert!(matches!(
             validate_grasp_set(&set),
             Err(ValidationError::NonFinite { .. })
+        ));
+        set.candidates[1].flags = 0;
+        assert_eq!(
+            validate_grasp_set(&set),
+            Err(ValidationError::NoValidCandidate)
+        );
+    }
+
+    #[test]
+    fn a_corrupt_joint_state_is_reported_as_non_finite_before_any_limit() {
+        let mut state = JointState::zeroed();
+        state.position_rad = mid_pose();
+        state.position_rad[3] = 9.0;
+        state.effort_nm[20] = f64::NAN;
+        assert!(matches!(
+            validate_joint_state(&state, 0.1),
+            Err(ValidationError::NonFinite {
+                field: "effort",
+                joint: 20,
+                ..
+            })
+        ));
+        state.effort_nm[20] = 0.0;
+        assert!(matches!(
+            validate_joint_state(&state, 0.1),
+            Err(ValidationError::AboveLimit { joint: 3, .. })
+        ));
+    }
+
+    #[test]
+    fn a_command_needs_a_known_mode_and_targets_inside_the_limits() {
+        let mut command = JointCommand::zeroed();
+        command.position_rad = mid_pose();
+        command.mode = CommandMode::Position as u32;
+        assert_eq!(validate_joint_command(&command), Ok(CommandMode::Position));
+        command.mode = 7;
+        assert_eq!(
+            validate_joint_command(&command),
+            Err(ValidationError::UnknownMode { mode: 7 })
+        );
+        command.mode = CommandMode::Hold as u32;
+        command.position_rad[9] = f64::INFINITY;
+        assert!(matches!(
+            validate_joint_command(&command),
+            Err(ValidationError::NonFinite { joint: 9, .. })
         ));
     }
 

@@ -780,17 +780,20 @@ fn dead_tactile_pads_leave_the_force_criterion_and_the_grasp_completes() {
         .fold(0.0, f64::max);
     let endings = finger_stage_endings(&stack);
     let finger_cycles = endings.map(|e| e.0);
+    let carried_load_n = stack.status().carried_load_n;
 
     reliability::write_rows(
         "dead_tactile_pads_leave_the_force_criterion_and_the_grasp_completes",
         &[Row::new(
             "every tactile pad of both hands reads 0 (from before the goal), lock-step",
-            "the finger loop still ends on the force criterion (2.9 N) and the grasp completes",
+            "the finger loop still ends on the force criterion (2.9 N); the load check, the palm \
+             pads silent although the squeeze found both palms blocked, takes them as dead and \
+             lets the weight on the palms decide; the grasp completes",
             format!(
                 "largest taxel {largest_taxel} throughout; finger stage {} cycles, its 10 \
                  digits ended {} by force > 2.9 N, {} at their closed limit, {} otherwise \
                  (largest finger force {largest_force:.1} N); grasp {} lifting {:.3} m, {:.3} m \
-                 after Done ({:.1} s wall)",
+                 after Done, {carried_load_n:.1} N on the palms ({:.1} s wall)",
                 finger_cycles.map_or("?".to_string(), |n| n.to_string()),
                 endings.map_or(0, |e| e.1),
                 endings.map_or(0, |e| e.2),
@@ -820,6 +823,7 @@ fn dead_tactile_pads_leave_the_force_criterion_and_the_grasp_completes() {
         grasp.max_lift_m >= 0.05 && grasp.final_lift_m >= 0.05,
         "{grasp:?}"
     );
+    assert!(carried_load_n > 1.0, "{carried_load_n} N on the palms");
 }
 
 #[test]
@@ -880,7 +884,7 @@ fn a_stuck_finger_times_out_the_finger_stage_instead_of_looping() {
         "the grasp went on: {grasp:?}"
     );
     assert_eq!(fault.code(), ReasonCode::StageTimeout, "{fault}");
-    assert_eq!(fault.joint, ExecutorState::FingerClose as u32, "{fault}");
+    assert_eq!(fault.stage(), Some(ExecutorState::FingerClose), "{fault}");
     assert!(fault.to_string().contains("FingerClose"), "{fault}");
     assert!(fault.value > 3.0 && fault.value < 3.1, "{fault}");
     let entered = finger_entered.expect("the finger stage ran");
@@ -900,7 +904,7 @@ fn a_stuck_finger_times_out_the_finger_stage_instead_of_looping() {
 }
 
 #[test]
-fn an_object_slipping_during_hold_falls_and_the_executor_does_not_notice() {
+fn an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done() {
     let _guard = one_at_a_time();
     let wall = Instant::now();
     let mut stack = Stack::start("slip", lock_step());
@@ -908,17 +912,28 @@ fn an_object_slipping_during_hold_falls_and_the_executor_does_not_notice() {
     let goal = stack.send_goal();
     stack.wait_until("the grasp holds", 40.0, |s| {
         s.status().goal_seq == goal
-            && matches!(s.state(), ExecutorState::Hold | ExecutorState::Fault)
+            && matches!(
+                s.state(),
+                ExecutorState::Hold | ExecutorState::Fault | ExecutorState::Failed
+            )
     });
     let held_lift = bdg_tests::stack::lift_m(stack.truth());
     let slip_truth = stack.truths().len();
+    let slip_cycle = stack.status().cycle;
+    let statuses_before = stack.statuses().len();
     stack.inject(SimFault::new(SimFaultKind::ObjectSlip, 0, 0, 0.0, 0));
-    stack.wait_until("the hold ends", 20.0, |s| {
-        matches!(s.state(), ExecutorState::Done | ExecutorState::Fault)
+    stack.wait_until("the executor sees the hold end", 20.0, |s| {
+        matches!(
+            s.state(),
+            ExecutorState::Done | ExecutorState::Fault | ExecutorState::Failed
+        )
     });
     stack.sleep(Duration::from_millis(500));
     let end_state = stack.state();
     let end_fault = stack.status().fault;
+    let done_seen = stack.statuses()[statuses_before..]
+        .iter()
+        .any(|status| status.state == ExecutorState::Done as u32);
     let lifts: Vec<f64> = stack.truths()[slip_truth..]
         .iter()
         .map(bdg_tests::stack::lift_m)
@@ -930,27 +945,41 @@ fn an_object_slipping_during_hold_falls_and_the_executor_does_not_notice() {
         .map(|t| t.sim_time_s - stack.truths()[slip_truth].sim_time_s);
 
     reliability::write_rows(
-        "an_object_slipping_during_hold_falls_and_the_executor_does_not_notice",
+        "an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done",
         &[Row::new(
             "object friction dropped to 0 during Hold, lock-step",
-            "the object falls (ObjectTruth z drops); the executor has no slip detector yet",
+            "the object falls (ObjectTruth z drops); the executor sees it from its own sensing \
+             (palm contact, weight on the palms) and ends Failed with LostLoad, never Done",
             format!(
                 "lift {held_lift:.3} m at the slip, {final_lift:.3} m after; back on the table \
-                 {} s (sim) after the slip; executor ended {} ({}) — it reports Done with the \
-                 object on the table ({:.1} s wall)",
+                 {} s (sim) after the slip; executor {} {} cycles after the slip was sent: \
+                 \"{}\"; Done seen after the slip: {done_seen} ({:.1} s wall)",
                 fell_within_s.map_or("never".to_string(), |s| format!("{s:.2}")),
                 end_state.name(),
+                end_fault.cycle.saturating_sub(slip_cycle),
                 end_fault,
                 wall.elapsed().as_secs_f64()
             ),
-            "an_object_slipping_during_hold_falls_and_the_executor_does_not_notice",
+            "an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done",
         )],
     );
 
     assert!(held_lift >= 0.05, "not lifted before the slip: {held_lift}");
     assert!(final_lift < 0.02, "the object did not fall: {final_lift}");
-    // The known gap, pinned down: no slip detection, the executor carries on to Done.
-    assert_eq!(end_state, ExecutorState::Done, "{end_fault}");
+    assert_eq!(end_state, ExecutorState::Failed, "{end_fault}");
+    assert!(
+        matches!(
+            end_fault.code(),
+            ReasonCode::LostLoad | ReasonCode::LostLoadWeight
+        ),
+        "{end_fault}"
+    );
+    assert_eq!(end_fault.stage(), Some(ExecutorState::Hold), "{end_fault}");
+    assert!(!done_seen, "Done was reported after the slip");
+    // The fault applies from the simulator's next period; the object falls within a few
+    // periods and the verdict needs `load_check_cycles` (3) more.
+    let after = end_fault.cycle.saturating_sub(slip_cycle);
+    assert!(after <= 15, "lost load reported {after} cycles after the slip: {end_fault}");
 }
 
 // ---------------------------------------------------------------------------------------------

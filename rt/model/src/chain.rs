@@ -170,6 +170,35 @@ impl ArmChain {
         jacobian
     }
 
+    /// The external wrench at the palm origin that the arm's joint torques hold in balance,
+    /// `[force (N); moment (N·m)]` in the torso frame: `w = -(J Jᵀ + λ²I)⁻¹ J τ`, the
+    /// least-squares solution of `Jᵀ w = -τ` (a static arm, link gravity compensated, every
+    /// external contact on the hand). A load hanging from the palms pulls `w`'s z component down
+    /// by its weight. Non-finite input or a singular arm gives None.
+    pub fn palm_wrench_from_torques(
+        &self,
+        q: &[f64; ARM_JOINTS],
+        torque_nm: &[f64; ARM_JOINTS],
+    ) -> Option<Vector6<f64>> {
+        if !q
+            .iter()
+            .chain(torque_nm.iter())
+            .all(|value| value.is_finite())
+        {
+            return None;
+        }
+        // Keeps the solve bounded near a singularity; small against J Jᵀ (~0.1–1 m²).
+        const DAMPING_SQ: f64 = 1e-6;
+        let jacobian = self.jacobian(q);
+        let torque = SVector::<f64, ARM_JOINTS>::from_column_slice(torque_nm);
+        let gram = jacobian * jacobian.transpose() + Matrix6::identity() * DAMPING_SQ;
+        let wrench = -(gram.cholesky()?.solve(&(jacobian * torque)));
+        wrench
+            .iter()
+            .all(|value| value.is_finite())
+            .then_some(wrench)
+    }
+
     /// One damped-least-squares step of differential IK: the joint delta (rad) that moves the
     /// palm by `desired_twist` = `[linear (m); angular (rad)]` in the torso frame, i.e. the palm
     /// twist times the cycle period. `damping` (m, rad) keeps the step bounded near

@@ -196,6 +196,43 @@ fn jacobian_matches_finite_differences() {
 }
 
 #[test]
+fn the_palm_wrench_is_recovered_from_the_joint_torques_that_balance_it() {
+    let model = own_model();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut checked = 0;
+    for side in Side::BOTH {
+        let arm = model.arm(side);
+        for _ in 0..200 {
+            let q = random_arm_q(arm, &mut rng);
+            let jacobian = arm.jacobian(&q);
+            // Skip near-singular poses, where no wrench is observable in every direction.
+            let smallest = jacobian.svd(false, false).singular_values.min();
+            if smallest < 0.05 {
+                continue;
+            }
+            let wrench = Vector6::from_fn(|_, _| rng.random_range(-30.0..30.0));
+            // The servos hold the arm still against the wrench: τ = -Jᵀ w.
+            let torque = -(jacobian.transpose() * wrench);
+            let mut torque_nm = [0.0; ARM_JOINTS];
+            torque_nm.copy_from_slice(torque.as_slice());
+            let recovered = arm
+                .palm_wrench_from_torques(&q, &torque_nm)
+                .expect("a regular pose");
+            assert!(
+                (recovered - wrench).norm() < 1e-3 * wrench.norm().max(1.0),
+                "{side:?}: {recovered:?} vs {wrench:?}"
+            );
+            checked += 1;
+        }
+        let q = [0.3; ARM_JOINTS];
+        let mut torque_nm = [1.0; ARM_JOINTS];
+        torque_nm[2] = f64::NAN;
+        assert_eq!(arm.palm_wrench_from_torques(&q, &torque_nm), None);
+    }
+    assert!(checked > 200, "only {checked} regular poses");
+}
+
+#[test]
 fn ik_reaches_100_random_reachable_palm_poses_within_1mm() {
     let model = own_model();
     let params = IkParams::default();

@@ -83,6 +83,17 @@ pub struct ExecutorConfig {
     pub hold_s: f64,
     /// Any finger force above this faults the executor, N.
     pub force_ceiling_n: f64,
+    /// Load check: a palm pad touches the object when its largest taxel exceeds this, raw.
+    pub load_contact_raw: u16,
+    /// Load check: the palms must carry at least this vertical load, N (a floor: the estimate
+    /// from the joint torques is biased by the squeeze by several N).
+    pub load_min_n: f64,
+    /// Load check: in the hold the carried load may fall to this fraction of what was carried
+    /// when it was confirmed.
+    pub load_lost_fraction: f64,
+    /// Load check: consecutive cycles of the same evidence before a load is confirmed, refused
+    /// or declared lost.
+    pub load_check_cycles: u32,
     /// Robot state whose seq has not advanced for this many cycles is stale (fault).
     pub stale_cycles: u32,
     /// Measured joints may exceed their limits by this before the executor faults, rad.
@@ -122,6 +133,10 @@ impl Default for ExecutorConfig {
             lift_speed_mps: 0.05,
             hold_s: 2.0,
             force_ceiling_n: 25.0,
+            load_contact_raw: 300,
+            load_min_n: 1.0,
+            load_lost_fraction: 0.5,
+            load_check_cycles: 3,
             stale_cycles: 2,
             measured_limit_tolerance_rad: 0.1,
             step_bound_fraction: 0.5,
@@ -178,7 +193,7 @@ impl ExecutorConfig {
                 });
             }
         }
-        let non_negative: [(&'static str, f64); 6] = [
+        let non_negative: [(&'static str, f64); 7] = [
             ("lateral_shoulder_roll_rad", self.lateral_shoulder_roll_rad),
             ("pregrasp_backoff_m", self.pregrasp_backoff_m),
             ("squeeze_min_gap_m", self.squeeze_min_gap_m),
@@ -188,6 +203,7 @@ impl ExecutorConfig {
             ),
             ("lift_height_m", self.lift_height_m),
             ("hold_s", self.hold_s),
+            ("load_min_n", self.load_min_n),
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -223,11 +239,24 @@ impl ExecutorConfig {
                 expected: "at most step_bound_fraction, or planned motion would be clipped",
             });
         }
-        if self.stale_cycles == 0 || self.squeeze_still_cycles == 0 {
+        for (name, value) in [
+            ("stale_cycles", self.stale_cycles),
+            ("squeeze_still_cycles", self.squeeze_still_cycles),
+            ("load_check_cycles", self.load_check_cycles),
+        ] {
+            if value == 0 {
+                return Err(ConfigError {
+                    name,
+                    value: 0.0,
+                    expected: "at least 1",
+                });
+            }
+        }
+        if !(0.0..=1.0).contains(&self.load_lost_fraction) {
             return Err(ConfigError {
-                name: "stale_cycles / squeeze_still_cycles",
-                value: f64::from(self.stale_cycles.min(self.squeeze_still_cycles)),
-                expected: "at least 1",
+                name: "load_lost_fraction",
+                value: self.load_lost_fraction,
+                expected: "within 0..=1",
             });
         }
         Ok(())

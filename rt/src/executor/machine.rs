@@ -1,93 +1,38 @@
-//! The grasp state machine. One function per stage; every outgoing command goes through the
-//! [`SafetyEnvelope`]. No allocation, no I/O, no clock: time is the cycle count × period.
+//! The grasp state machine: the executor's state, one cycle (`step`), and the transitions into
+//! Fault and Failed. The stages themselves are in `stages.rs`, the intake of robot state in
+//! `ingest.rs`, goals and operator commands in `goals.rs`, the load check in `load.rs`. Every
+//! outgoing command goes through the [`SafetyEnvelope`]. No allocation, no I/O, no clock: time
+//! is the cycle count × period.
 
-use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use nalgebra::{UnitQuaternion, Vector3};
 use shm_schema::{
-    check_finite, max_taxel_on, validate_goal, validate_grasp_set, validate_hand_sense,
-    CommandMode, Digit, ExecutorState, ExecutorStatus, GraspSet, HandSense, JointLimit, JointState,
-    OperatorCommand, OperatorCommandKind, Reason, ReasonCode, Side, ValidationError, DOF, HAND_DOF,
+    CommandMode, ExecutorState, ExecutorStatus, JointLimit, Reason, ReasonCode, Side, DOF,
+    HAND_DOF, MAX_GRASPS,
 };
 
 use super::config::{ConfigError, ExecutorConfig};
-use super::plan::{plan_grasp, segment_duration, GraspPlan, Segment};
+use super::goals::PendingGoal;
+use super::ingest::StreamFreshness;
+use super::load::LoadMonitor;
+use super::plan::{GraspPlan, Segment};
 use super::safety::SafetyEnvelope;
 use super::{CommandOut, Observation};
-use bdg_model::{arm_q, ArmChain, RobotModel, ARM_JOINTS};
-
-/// Digits closed in the finger stage, by actuator index (thumb rotation stays put).
-const CLOSING_DIGITS: [Digit; 5] = [
-    Digit::Little,
-    Digit::Ring,
-    Digit::Middle,
-    Digit::Index,
-    Digit::Thumb,
-];
-
-/// Tracks one robot-side stream: which seq was seen, which accepted, how many cycles without
-/// a new accepted message.
-#[derive(Clone, Copy, Debug, Default)]
-struct StreamFreshness {
-    seen_seq: u64,
-    accepted_seq: u64,
-    cycles_without_new: u32,
-    ever_accepted: bool,
-}
-
-/// What happened to the newest message of a stream this cycle.
-enum Arrival {
-    /// Nothing new.
-    Nothing,
-    /// A new message to validate.
-    New,
-    /// The seq went backwards (the robot side restarted, or a replayed message).
-    Regressed,
-}
-
-impl StreamFreshness {
-    fn arrival(&mut self, seq: u64) -> Arrival {
-        if seq == self.seen_seq {
-            return Arrival::Nothing;
-        }
-        self.seen_seq = seq;
-        if seq > self.accepted_seq {
-            Arrival::New
-        } else {
-            Arrival::Regressed
-        }
-    }
-
-    fn accept(&mut self, seq: u64) {
-        self.accepted_seq = seq;
-        self.cycles_without_new = 0;
-        self.ever_accepted = true;
-    }
-
-    fn end_cycle(&mut self, accepted_this_cycle: bool) {
-        if !accepted_this_cycle && self.ever_accepted {
-            self.cycles_without_new = self.cycles_without_new.saturating_add(1);
-        }
-    }
-
-    /// Forget the seq history: the next message is accepted whatever its seq.
-    fn restart(&mut self) {
-        self.accepted_seq = 0;
-    }
-}
+use bdg_model::{ArmChain, RobotModel};
 
 /// Per-palm progress of the squeeze.
 #[derive(Clone, Copy, Debug)]
-struct SqueezeProgress {
-    start_in_torso: Vector3<f64>,
-    direction_in_torso: Vector3<f64>,
-    orientation: UnitQuaternion<f64>,
-    travelled_m: f64,
-    previous_measured_in_torso: Vector3<f64>,
-    still_cycles: u32,
-    blocked: bool,
+pub(super) struct SqueezeProgress {
+    pub(super) start_in_torso: Vector3<f64>,
+    pub(super) direction_in_torso: Vector3<f64>,
+    pub(super) orientation: UnitQuaternion<f64>,
+    pub(super) travelled_m: f64,
+    pub(super) previous_measured_in_torso: Vector3<f64>,
+    pub(super) still_cycles: u32,
+    pub(super) blocked: bool,
 }
 
 impl SqueezeProgress {
-    const IDLE: SqueezeProgress = SqueezeProgress {
+    pub(super) const IDLE: SqueezeProgress = SqueezeProgress {
         start_in_torso: Vector3::new(0.0, 0.0, 0.0),
         direction_in_torso: Vector3::new(0.0, 0.0, 0.0),
         orientation: UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)),
@@ -100,51 +45,63 @@ impl SqueezeProgress {
 
 /// Per-palm reference of the lift.
 #[derive(Clone, Copy, Debug)]
-struct LiftReference {
-    start_in_torso: Vector3<f64>,
-    orientation: UnitQuaternion<f64>,
+pub(super) struct LiftReference {
+    pub(super) start_in_torso: Vector3<f64>,
+    pub(super) orientation: UnitQuaternion<f64>,
 }
 
 /// The executor.
 #[derive(Clone, Debug)]
 pub struct Executor {
-    arms: [ArmChain; 2],
-    limits: [JointLimit; DOF],
-    config: ExecutorConfig,
-    envelope: SafetyEnvelope,
+    pub(super) arms: [ArmChain; 2],
+    pub(super) limits: [JointLimit; DOF],
+    pub(super) config: ExecutorConfig,
+    pub(super) envelope: SafetyEnvelope,
 
-    state: ExecutorState,
-    cycle: u64,
-    state_entered_cycle: u64,
+    pub(super) state: ExecutorState,
+    pub(super) cycle: u64,
+    pub(super) state_entered_cycle: u64,
 
-    joint_stream: StreamFreshness,
-    sense_stream: StreamFreshness,
-    measured_rad: [f64; DOF],
-    finger_force_n: [[f64; HAND_DOF]; 2],
-    digit_max_taxel: [[u16; 5]; 2],
+    // What the robot reports.
+    pub(super) joint_stream: StreamFreshness,
+    pub(super) sense_stream: StreamFreshness,
+    pub(super) measured_rad: [f64; DOF],
+    pub(super) measured_effort_nm: [f64; DOF],
+    pub(super) finger_force_n: [[f64; HAND_DOF]; 2],
+    pub(super) digit_max_taxel: [[u16; 5]; 2],
+    pub(super) palm_contact_raw: [u16; 2],
 
-    command_rad: [f64; DOF],
-    command_valid: bool,
-    fault_target_rad: [f64; DOF],
-    idle_target_rad: [f64; DOF],
+    // What the executor commands.
+    pub(super) command_rad: [f64; DOF],
+    pub(super) command_valid: bool,
+    pub(super) fault_target_rad: [f64; DOF],
+    pub(super) idle_target_rad: [f64; DOF],
 
-    goal_seq: u64,
-    goal_candidate: u32,
-    plan: Option<GraspPlan>,
-    approach_segment: usize,
-    segment_started_cycle: u64,
-    preshape: Option<Segment>,
-    squeeze: [SqueezeProgress; 2],
-    finger_done: [[bool; 5]; 2],
-    lift: [LiftReference; 2],
-    lifted_m: f64,
+    // The goal and its progress.
+    pub(super) pending: Option<PendingGoal>,
+    pub(super) goal_seq: u64,
+    pub(super) goal_candidate: u32,
+    pub(super) candidate_refusals: [Reason; MAX_GRASPS],
+    pub(super) candidates_refused: u32,
+    pub(super) plan: Option<GraspPlan>,
+    pub(super) approach_segment: usize,
+    pub(super) segment_started_cycle: u64,
+    pub(super) preshape: Option<Segment>,
+    pub(super) squeeze: [SqueezeProgress; 2],
+    pub(super) finger_done: [[bool; 5]; 2],
+    pub(super) lift: [LiftReference; 2],
+    pub(super) lifted_m: f64,
+    pub(super) load: LoadMonitor,
+    pub(super) palm_pad_seen: [bool; 2],
+    pub(super) carried_load_n: f64,
 
-    late_wake_excused: bool,
-    fault: Reason,
-    last_rejection: Reason,
-    rejected_robot_messages: u64,
-    rejected_goals: u64,
-    rejected_operator_commands: u64,
+    // Health.
+    pub(super) late_wake_excused: bool,
+    pub(super) fault: Reason,
+    pub(super) last_rejection: Reason,
+    pub(super) rejected_robot_messages: u64,
+    pub(super) rejected_goals: u64,
+    pub(super) rejected_operator_commands: u64,
 }
 
 impl Executor {
@@ -164,14 +121,19 @@ impl Executor {
             joint_stream: StreamFreshness::default(),
             sense_stream: StreamFreshness::default(),
             measured_rad: [0.0; DOF],
+            measured_effort_nm: [0.0; DOF],
             finger_force_n: [[0.0; HAND_DOF]; 2],
             digit_max_taxel: [[0; 5]; 2],
+            palm_contact_raw: [0; 2],
             command_rad: [0.0; DOF],
             command_valid: false,
             fault_target_rad: [0.0; DOF],
             idle_target_rad: [0.0; DOF],
+            pending: None,
             goal_seq: 0,
             goal_candidate: 0,
+            candidate_refusals: [Reason::NONE; MAX_GRASPS],
+            candidates_refused: 0,
             plan: None,
             approach_segment: 0,
             segment_started_cycle: 0,
@@ -183,6 +145,9 @@ impl Executor {
                 orientation: UnitQuaternion::identity(),
             }; 2],
             lifted_m: 0.0,
+            load: LoadMonitor::new(),
+            palm_pad_seen: [false; 2],
+            carried_load_n: 0.0,
             late_wake_excused: false,
             fault: Reason::NONE,
             last_rejection: Reason::NONE,
@@ -207,7 +172,7 @@ impl Executor {
         self.state
     }
 
-    /// Why the executor is in Fault.
+    /// Why the executor is in Fault or Failed.
     pub fn fault(&self) -> Reason {
         self.fault
     }
@@ -237,6 +202,11 @@ impl Executor {
         &self.command_rad
     }
 
+    /// Vertical load the palms carry by the joint torques, N (0 outside lift, hold and done).
+    pub fn carried_load_n(&self) -> f64 {
+        self.carried_load_n
+    }
+
     /// Fill the executor's part of the status (the driver adds timing and scheduling).
     pub fn fill_status(&self, status: &mut ExecutorStatus) {
         status.state = self.state as u32;
@@ -264,6 +234,10 @@ impl Executor {
         status.rejected_operator_commands = self.rejected_operator_commands;
         status.fault = self.fault;
         status.last_rejection = self.last_rejection;
+        status.candidate_refusals = self.candidate_refusals;
+        status.candidates_refused = self.candidates_refused;
+        status.palm_contact_raw = self.palm_contact_raw.map(u32::from);
+        status.carried_load_n = self.carried_load_n;
     }
 
     /// One control cycle.
@@ -292,6 +266,7 @@ impl Executor {
                 .cycles_without_new
                 .max(self.sense_stream.cycles_without_new);
             if stale_cycles >= self.config.stale_cycles {
+                self.pending = None;
                 self.enter_fault(Reason::new(
                     ReasonCode::StaleRobotState,
                     Reason::NO_JOINT,
@@ -306,6 +281,9 @@ impl Executor {
         }
         if let Some(set) = observation.grasp_set {
             self.handle_grasp_set(set);
+        } else if self.state == ExecutorState::Idle {
+            // The candidates of a set that arrived earlier, one per cycle.
+            self.plan_next_candidate();
         }
         if self.state != ExecutorState::Fault {
             self.check_forces();
@@ -323,8 +301,9 @@ impl Executor {
             ExecutorState::FingerClose => self.run_finger_close(),
             ExecutorState::Lift => self.run_lift(),
             ExecutorState::Hold => self.run_hold(),
-            ExecutorState::Done => self.command_rad,
+            ExecutorState::Done => self.run_done(),
             ExecutorState::Fault => self.fault_target_rad,
+            ExecutorState::Failed => self.command_rad,
         };
         self.command_rad = self.envelope.apply(&self.command_rad, &desired);
         self.output(true)
@@ -344,186 +323,6 @@ impl Executor {
         }
     }
 
-    fn reject_robot(&mut self, error: ValidationError) {
-        self.rejected_robot_messages += 1;
-        self.last_rejection = error.to_reason(self.cycle);
-    }
-
-    /// Validate and take a new joint state. Returns whether one was accepted.
-    fn ingest_joint_state(&mut self, joint_state: Option<&JointState>) -> bool {
-        let Some(message) = joint_state else {
-            return false;
-        };
-        let seq = message.header.seq;
-        match self.joint_stream.arrival(seq) {
-            Arrival::Nothing => return false,
-            Arrival::Regressed => {
-                if self.state == ExecutorState::Fault || !self.joint_stream.ever_accepted {
-                    // The robot side restarted while we hold: follow its new numbering.
-                    self.joint_stream.restart();
-                } else {
-                    self.reject_robot(ValidationError::NotNewer {
-                        seq,
-                        last_seq: self.joint_stream.accepted_seq,
-                    });
-                    return false;
-                }
-            }
-            Arrival::New => {}
-        }
-        for (field, values) in [
-            ("position", &message.position_rad),
-            ("velocity", &message.velocity_rad_s),
-            ("effort", &message.effort_nm),
-        ] {
-            if let Err(error) = check_finite(field, values) {
-                self.reject_robot(error);
-                return false;
-            }
-        }
-        self.joint_stream.accept(seq);
-        self.measured_rad = message.position_rad;
-        if self.state != ExecutorState::Fault {
-            let tolerance = self.config.measured_limit_tolerance_rad;
-            for (joint, (&value, limit)) in
-                self.measured_rad.iter().zip(self.limits.iter()).enumerate()
-            {
-                if value < limit.lower_rad - tolerance || value > limit.upper_rad + tolerance {
-                    self.enter_fault(Reason::new(
-                        ReasonCode::MeasuredOutOfLimits,
-                        joint as u32,
-                        value,
-                        tolerance,
-                        self.cycle,
-                    ));
-                    break;
-                }
-            }
-        }
-        true
-    }
-
-    /// Validate and take new hand sensing. Returns whether one was accepted.
-    fn ingest_hand_sense(&mut self, hand_sense: Option<&HandSense>) -> bool {
-        let Some(message) = hand_sense else {
-            return false;
-        };
-        let seq = message.header.seq;
-        match self.sense_stream.arrival(seq) {
-            Arrival::Nothing => return false,
-            Arrival::Regressed => {
-                if self.state == ExecutorState::Fault || !self.sense_stream.ever_accepted {
-                    self.sense_stream.restart();
-                } else {
-                    self.reject_robot(ValidationError::NotNewer {
-                        seq,
-                        last_seq: self.sense_stream.accepted_seq,
-                    });
-                    return false;
-                }
-            }
-            Arrival::New => {}
-        }
-        if let Err(error) = validate_hand_sense(message) {
-            self.reject_robot(error);
-            return false;
-        }
-        self.sense_stream.accept(seq);
-        self.finger_force_n = message.force_n;
-        for side in Side::BOTH {
-            let hand = side.index();
-            for (slot, digit) in CLOSING_DIGITS.iter().enumerate() {
-                self.digit_max_taxel[hand][slot] = max_taxel_on(&message.tactile[hand], *digit);
-            }
-        }
-        true
-    }
-
-    fn handle_operator(&mut self, command: &OperatorCommand) {
-        match OperatorCommandKind::from_u32(command.command) {
-            Some(OperatorCommandKind::Abort) => {
-                if self.state != ExecutorState::Fault {
-                    self.enter_fault(Reason::new(
-                        ReasonCode::OperatorAbort,
-                        Reason::NO_JOINT,
-                        0.0,
-                        0.0,
-                        self.cycle,
-                    ));
-                }
-            }
-            Some(OperatorCommandKind::Rearm) => {
-                let fresh = self.joint_stream.cycles_without_new == 0
-                    && self.sense_stream.cycles_without_new < self.config.stale_cycles;
-                let rearmable = matches!(self.state, ExecutorState::Fault | ExecutorState::Done);
-                if rearmable && fresh {
-                    self.fault = Reason::NONE;
-                    self.plan = None;
-                    // Idle settles onto where the robot is now, one bounded step at a time.
-                    self.idle_target_rad = self.envelope.initial(&self.measured_rad);
-                    self.enter(ExecutorState::Idle);
-                } else if !rearmable {
-                    self.rejected_operator_commands += 1;
-                }
-            }
-            None => {
-                self.rejected_operator_commands += 1;
-                self.last_rejection = Reason::new(
-                    ReasonCode::BadCount,
-                    Reason::NO_JOINT,
-                    f64::from(command.command),
-                    2.0,
-                    self.cycle,
-                );
-            }
-        }
-    }
-
-    fn reject_goal(&mut self, reason: Reason) {
-        self.rejected_goals += 1;
-        self.last_rejection = reason;
-    }
-
-    fn handle_grasp_set(&mut self, set: &GraspSet) {
-        if self.state != ExecutorState::Idle {
-            return;
-        }
-        let index = match validate_grasp_set(set) {
-            Ok(index) => index,
-            Err(error) => {
-                self.reject_goal(error.to_reason(self.cycle));
-                return;
-            }
-        };
-        let goal = set.candidates[index].joints_rad;
-        if let Err(error) = validate_goal(&goal) {
-            self.reject_goal(error.to_reason(self.cycle));
-            return;
-        }
-        match plan_grasp(
-            &self.arms,
-            &self.limits,
-            &self.config,
-            &self.command_rad,
-            &goal,
-            self.cycle,
-        ) {
-            Ok(plan) => {
-                self.plan = Some(plan);
-                self.goal_seq = set.header.seq;
-                self.goal_candidate = index as u32;
-                self.approach_segment = 0;
-                self.segment_started_cycle = self.cycle;
-                if plan.approach_segments > 0 {
-                    self.enter(ExecutorState::Approach);
-                } else {
-                    self.enter(ExecutorState::Insert);
-                }
-            }
-            Err(reason) => self.reject_goal(reason),
-        }
-    }
-
     fn check_forces(&mut self) {
         if !matches!(
             self.state,
@@ -532,6 +331,7 @@ impl Executor {
                 | ExecutorState::Lift
                 | ExecutorState::Hold
                 | ExecutorState::Done
+                | ExecutorState::Failed
         ) {
             return;
         }
@@ -539,26 +339,32 @@ impl Executor {
             for actuator in 0..HAND_DOF {
                 let force = self.finger_force_n[side.index()][actuator];
                 if force > self.config.force_ceiling_n {
-                    self.enter_fault(Reason::new(
-                        ReasonCode::ForceCeiling,
-                        (side.hand().start + actuator) as u32,
-                        force,
-                        self.config.force_ceiling_n,
-                        self.cycle,
-                    ));
+                    self.enter_fault(
+                        Reason::new(
+                            ReasonCode::ForceCeiling,
+                            (side.hand().start + actuator) as u32,
+                            force,
+                            self.config.force_ceiling_n,
+                            self.cycle,
+                        )
+                        .on_side(side),
+                    );
                     return;
                 }
             }
         }
     }
 
-    fn elapsed_s(&self, since_cycle: u64) -> f64 {
+    pub(super) fn elapsed_s(&self, since_cycle: u64) -> f64 {
         (self.cycle - since_cycle) as f64 * self.config.period_s
     }
 
     fn check_stage_timeout(&mut self) {
         let limit = match self.state {
-            ExecutorState::Idle | ExecutorState::Done | ExecutorState::Fault => return,
+            ExecutorState::Idle
+            | ExecutorState::Done
+            | ExecutorState::Fault
+            | ExecutorState::Failed => return,
             ExecutorState::FingerClose => self.config.finger_timeout_s,
             _ => self.config.stage_timeout_s,
         };
@@ -566,7 +372,7 @@ impl Executor {
         if elapsed > limit {
             self.enter_fault(Reason::new(
                 ReasonCode::StageTimeout,
-                self.state as u32,
+                Reason::NO_JOINT,
                 elapsed,
                 limit,
                 self.cycle,
@@ -574,11 +380,11 @@ impl Executor {
         }
     }
 
-    /// Enter Fault. The arms hold the last safe command; after a force over the ceiling the
-    /// fingers also back off to open (one bounded step per cycle), so neither the hand nor the
-    /// object keeps being crushed.
-    fn enter_fault(&mut self, reason: Reason) {
-        self.fault = reason;
+    /// Enter Fault, noting the state it came from. The arms hold the last safe command; after a
+    /// force over the ceiling the fingers also back off to open (one bounded step per cycle), so
+    /// neither the hand nor the object keeps being crushed.
+    pub(super) fn enter_fault(&mut self, reason: Reason) {
+        self.fault = reason.in_stage(self.state);
         self.state = ExecutorState::Fault;
         self.state_entered_cycle = self.cycle;
         self.fault_target_rad = self.command_rad;
@@ -591,6 +397,13 @@ impl Executor {
                 }
             }
         }
+    }
+
+    /// The grasp ran but does not carry the object: Failed, keeping the last command.
+    pub(super) fn enter_failed(&mut self, reason: Reason) {
+        self.fault = reason.in_stage(self.state);
+        self.state = ExecutorState::Failed;
+        self.state_entered_cycle = self.cycle;
     }
 
     /// The stage after `state` among those enabled.
@@ -614,13 +427,30 @@ impl Executor {
             .map_or(ExecutorState::Done, |(stage, _)| *stage)
     }
 
-    fn advance(&mut self) {
+    pub(super) fn advance(&mut self) {
         let next = self.next_stage(self.state);
         self.enter(next);
     }
 
+    /// Take a planned candidate: its progress starts from nothing.
+    pub(super) fn start_goal(&mut self, goal_seq: u64, candidate: usize, plan: GraspPlan) {
+        self.plan = Some(plan);
+        self.goal_seq = goal_seq;
+        self.goal_candidate = candidate as u32;
+        self.approach_segment = 0;
+        self.segment_started_cycle = self.cycle;
+        self.squeeze = [SqueezeProgress::IDLE; 2];
+        self.load = LoadMonitor::new();
+        self.palm_pad_seen = [false; 2];
+        if plan.approach_segments > 0 {
+            self.enter(ExecutorState::Approach);
+        } else {
+            self.enter(ExecutorState::Insert);
+        }
+    }
+
     /// Enter `state`, initialising what it needs.
-    fn enter(&mut self, state: ExecutorState) {
+    pub(super) fn enter(&mut self, state: ExecutorState) {
         self.state = state;
         self.state_entered_cycle = self.cycle;
         match state {
@@ -628,251 +458,8 @@ impl Executor {
             ExecutorState::Squeeze => self.begin_squeeze(),
             ExecutorState::FingerClose => self.finger_done = [[false; 5]; 2],
             ExecutorState::Lift => self.begin_lift(),
+            ExecutorState::Idle => self.carried_load_n = 0.0,
             _ => {}
         }
-    }
-
-    fn palm_pose_of(&self, side: Side, q: &[f64; DOF]) -> nalgebra::Isometry3<f64> {
-        self.arms[side.index()].palm_pose(&arm_q(side, q))
-    }
-
-    fn run_approach(&mut self) -> [f64; DOF] {
-        let Some(plan) = self.plan else {
-            return self.command_rad;
-        };
-        let segment = plan.approach[self.approach_segment.min(1)];
-        let elapsed = self.elapsed_s(self.segment_started_cycle);
-        let desired = segment.at(elapsed);
-        if segment.finished(elapsed) {
-            self.approach_segment += 1;
-            self.segment_started_cycle = self.cycle;
-            if self.approach_segment >= plan.approach_segments {
-                self.enter(ExecutorState::Insert);
-            }
-        }
-        desired
-    }
-
-    fn run_insert(&mut self) -> [f64; DOF] {
-        let Some(plan) = self.plan else {
-            return self.command_rad;
-        };
-        let elapsed = self.elapsed_s(self.state_entered_cycle);
-        let desired = plan.insert.at(elapsed);
-        if plan.insert.finished(elapsed) {
-            self.advance();
-        }
-        desired
-    }
-
-    fn begin_preshape(&mut self) {
-        let Some(plan) = self.plan else {
-            self.preshape = None;
-            return;
-        };
-        let mut target = self.command_rad;
-        for side in Side::BOTH {
-            let hand = side.hand();
-            target[hand.clone()].copy_from_slice(&plan.goal_rad[hand]);
-        }
-        let mut config = self.config;
-        config.min_segment_s = self.config.preshape_s;
-        let duration = segment_duration(
-            &self.arms,
-            &self.limits,
-            &self.command_rad,
-            &target,
-            self.config.palm_speed_slow_mps,
-            &config,
-        );
-        self.preshape = Some(Segment {
-            from_rad: self.command_rad,
-            to_rad: target,
-            duration_s: duration,
-        });
-    }
-
-    fn run_preshape(&mut self) -> [f64; DOF] {
-        let Some(segment) = self.preshape else {
-            self.advance();
-            return self.command_rad;
-        };
-        let elapsed = self.elapsed_s(self.state_entered_cycle);
-        let desired = segment.at(elapsed);
-        if segment.finished(elapsed) {
-            self.advance();
-        }
-        desired
-    }
-
-    fn begin_squeeze(&mut self) {
-        let left = self.palm_pose_of(Side::Left, &self.command_rad);
-        let right = self.palm_pose_of(Side::Right, &self.command_rad);
-        let midpoint = 0.5 * (left.translation.vector + right.translation.vector);
-        for (side, palm) in [(Side::Left, left), (Side::Right, right)] {
-            let toward_midpoint = midpoint - palm.translation.vector;
-            let direction = if toward_midpoint.norm() > 1e-6 {
-                toward_midpoint.normalize()
-            } else {
-                palm.rotation * Vector3::z()
-            };
-            let measured = self.palm_pose_of(side, &self.measured_rad);
-            self.squeeze[side.index()] = SqueezeProgress {
-                start_in_torso: palm.translation.vector,
-                direction_in_torso: direction,
-                orientation: palm.rotation,
-                travelled_m: 0.0,
-                previous_measured_in_torso: measured.translation.vector,
-                still_cycles: 0,
-                blocked: false,
-            };
-        }
-    }
-
-    /// Joint delta that moves `side`'s commanded palm toward the given pose.
-    fn track_palm(
-        &self,
-        side: Side,
-        target_in_torso: &Vector3<f64>,
-        orientation: &UnitQuaternion<f64>,
-    ) -> [f64; ARM_JOINTS] {
-        let arm = &self.arms[side.index()];
-        let q = arm_q(side, &self.command_rad);
-        let palm = arm.palm_pose(&q);
-        let position_error = target_in_torso - palm.translation.vector;
-        let orientation_error = (orientation * palm.rotation.inverse()).scaled_axis();
-        let twist = Vector6::new(
-            position_error.x,
-            position_error.y,
-            position_error.z,
-            orientation_error.x,
-            orientation_error.y,
-            orientation_error.z,
-        );
-        arm.dls_step(&q, &twist, self.config.differential_ik_damping)
-    }
-
-    fn run_squeeze(&mut self) -> [f64; DOF] {
-        let mut desired = self.command_rad;
-        let step_m = self.config.squeeze_speed_mps * self.config.period_s;
-        for side in Side::BOTH {
-            let hand = side.index();
-            let measured = self
-                .palm_pose_of(side, &self.measured_rad)
-                .translation
-                .vector;
-            let commanded = self
-                .palm_pose_of(side, &self.command_rad)
-                .translation
-                .vector;
-            let progress = self.squeeze[hand];
-            if progress.blocked {
-                self.squeeze[hand].previous_measured_in_torso = measured;
-                continue;
-            }
-            let motion_m = (measured - progress.previous_measured_in_torso).norm();
-            let gap_m = (commanded - measured).dot(&progress.direction_in_torso);
-            let still = motion_m < self.config.squeeze_still_motion_m
-                && gap_m >= self.config.squeeze_min_gap_m;
-            let still_cycles = if still { progress.still_cycles + 1 } else { 0 };
-            self.squeeze[hand].still_cycles = still_cycles;
-            self.squeeze[hand].previous_measured_in_torso = measured;
-            if still_cycles >= self.config.squeeze_still_cycles {
-                self.squeeze[hand].blocked = true;
-                continue;
-            }
-            if progress.travelled_m >= self.config.squeeze_max_travel_m {
-                self.enter_fault(Reason::new(
-                    ReasonCode::StageTimeout,
-                    ExecutorState::Squeeze as u32,
-                    progress.travelled_m,
-                    self.config.squeeze_max_travel_m,
-                    self.cycle,
-                ));
-                return self.command_rad;
-            }
-            let travelled = progress.travelled_m + step_m;
-            self.squeeze[hand].travelled_m = travelled;
-            let target = progress.start_in_torso + travelled * progress.direction_in_torso;
-            let delta = self.track_palm(side, &target, &progress.orientation);
-            for (offset, index) in side.arm().enumerate() {
-                desired[index] = self.command_rad[index] + delta[offset];
-            }
-        }
-        if self.squeeze.iter().all(|progress| progress.blocked) {
-            self.advance();
-        }
-        desired
-    }
-
-    fn run_finger_close(&mut self) -> [f64; DOF] {
-        let mut desired = self.command_rad;
-        let step_rad = self.config.finger_speed_rad_s * self.config.period_s;
-        for side in Side::BOTH {
-            let hand = side.index();
-            for (slot, _digit) in CLOSING_DIGITS.iter().enumerate() {
-                if self.finger_done[hand][slot] {
-                    continue;
-                }
-                let index = side.hand().start + slot;
-                let upper = self.limits[index].upper_rad;
-                let touched = self.finger_force_n[hand][slot] > self.config.contact_force_n
-                    || self.digit_max_taxel[hand][slot] > self.config.tactile_threshold_raw;
-                let closed = self.command_rad[index] >= upper - 1e-9
-                    && self.measured_rad[index] >= upper - self.config.finger_closed_tolerance_rad;
-                if touched || closed {
-                    self.finger_done[hand][slot] = true;
-                } else {
-                    desired[index] = (self.command_rad[index] + step_rad).min(upper);
-                }
-            }
-        }
-        if self.finger_done.iter().flatten().all(|done| *done) {
-            self.advance();
-        }
-        desired
-    }
-
-    fn begin_lift(&mut self) {
-        self.lifted_m = 0.0;
-        for side in Side::BOTH {
-            let palm = self.palm_pose_of(side, &self.command_rad);
-            self.lift[side.index()] = LiftReference {
-                start_in_torso: palm.translation.vector,
-                orientation: palm.rotation,
-            };
-        }
-    }
-
-    fn run_lift(&mut self) -> [f64; DOF] {
-        let mut desired = self.command_rad;
-        let height = self.config.lift_height_m;
-        self.lifted_m =
-            (self.lifted_m + self.config.lift_speed_mps * self.config.period_s).min(height);
-        let mut worst_error_m: f64 = 0.0;
-        for side in Side::BOTH {
-            let reference = self.lift[side.index()];
-            let target = reference.start_in_torso + self.lifted_m * Vector3::z();
-            let commanded = self
-                .palm_pose_of(side, &self.command_rad)
-                .translation
-                .vector;
-            worst_error_m = worst_error_m.max((target - commanded).norm());
-            let delta = self.track_palm(side, &target, &reference.orientation);
-            for (offset, index) in side.arm().enumerate() {
-                desired[index] = self.command_rad[index] + delta[offset];
-            }
-        }
-        if self.lifted_m >= height && worst_error_m < 0.002 {
-            self.advance();
-        }
-        desired
-    }
-
-    fn run_hold(&mut self) -> [f64; DOF] {
-        if self.elapsed_s(self.state_entered_cycle) >= self.config.hold_s {
-            self.advance();
-        }
-        self.command_rad
     }
 }

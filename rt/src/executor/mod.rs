@@ -3,12 +3,17 @@
 //! all run exactly the same code.
 //!
 //! States follow the paper: Idle → Approach (q0→q1→q2) → Insert (q2→q*) → HandPreshape →
-//! Squeeze → FingerClose → Lift → Hold → Done, with Fault reachable from every state.
+//! Squeeze → FingerClose → Lift → Hold → Done, with Fault reachable from every state, and
+//! Failed when the lift or the hold finds that the object is not carried (`load.rs`).
 
 mod config;
+mod goals;
+mod ingest;
+pub mod load;
 mod machine;
 mod plan;
 mod safety;
+mod stages;
 
 pub use config::{ConfigError, ExecutorConfig, StageSwitches};
 pub use machine::Executor;

@@ -88,15 +88,25 @@ fn shifted(pose: &Isometry3<f64>, offset: &Vector3<f64>) -> Isometry3<f64> {
     )
 }
 
+/// Iteration budget of the pre-grasp IK.
+const PREGRASP_IK_ITERATIONS: usize = 150;
+
 fn solve(
     arm: &ArmChain,
     target: &Isometry3<f64>,
     seed: &[f64; ARM_JOINTS],
     cycle: u64,
 ) -> Result<[f64; ARM_JOINTS], Reason> {
+    // From the goal's own joints only, no restarts: q2 must lie next to q* in joint space (a
+    // far-away solution would make the insertion sweep), and the budget bounds the time one
+    // unplannable candidate takes inside a cycle (at most ≈ 4 ms for both arms here, against
+    // 3–12 ms per arm with restarts).
     let params = IkParams {
         position_tolerance_m: 1e-3,
         orientation_tolerance_rad: 1e-2,
+        max_iterations: PREGRASP_IK_ITERATIONS,
+        iterations_per_seed: PREGRASP_IK_ITERATIONS,
+        max_restarts: 0,
         ..IkParams::default()
     };
     solve_with(arm, target, seed, &params, cycle)
@@ -113,7 +123,7 @@ fn solve_with(
         Ok(solution) => Ok(solution.q),
         Err(error) => Err(Reason::new(
             ReasonCode::PlanningFailed,
-            arm.side().arm().start as u32,
+            Reason::NO_JOINT,
             match error {
                 IkError::Unreachable {
                     position_error_m, ..
@@ -122,7 +132,8 @@ fn solve_with(
             },
             params.position_tolerance_m,
             cycle,
-        )),
+        )
+        .on_side(arm.side())),
     }
 }
 

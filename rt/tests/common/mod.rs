@@ -1,98 +1,131 @@
-//! A kinematic stand-in for the robot, shared by the executor's behaviour and soak tests.
+//! What the executor's behaviour and soak tests share: the stand-in robot of `bdg_rt::testkit`,
+//! the analytic hug of its default box, and a rig that steps the executor against it checking
+//! the safety envelope on every command.
 
 #![allow(dead_code)]
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
-use bdg_model::{arm_q, RobotModel};
-use bdg_rt::executor::CommandOut;
-use nalgebra::Vector3;
-use shm_schema::{grasp_flags, GraspSet, HandSense, JointState, Side, Zeroable, DOF};
+use bdg_model::RobotModel;
+use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation};
+pub use bdg_rt::testkit::{grasp_set, FakeObject, FakeRobot};
+use shm_schema::{
+    ExecutorState, ExecutorStatus, GraspSet, HandSense, Header, JointState, OperatorCommand,
+    OperatorCommandKind, Zeroable, DOF,
+};
 
-/// Kinematic robot: joints move toward the command at a fixed rate; an arm whose commanded
-/// palm would enter the slab |y| < wall_half_width_m stays where it is (the object blocks it);
-/// a finger past `contact_angle_rad` feels a force growing with the overshoot.
-pub struct FakeRobot {
-    pub model: RobotModel,
-    pub position_rad: [f64; DOF],
-    pub seq: u64,
-    pub wall_half_width_m: Option<f64>,
-    pub contact_angle_rad: f64,
-    pub stuck_finger: Option<usize>,
-}
-
-impl FakeRobot {
-    pub fn new(model: &RobotModel) -> Self {
-        FakeRobot {
-            model: model.clone(),
-            position_rad: [0.0; DOF],
-            seq: 0,
-            wall_half_width_m: None,
-            contact_angle_rad: 0.6,
-            stuck_finger: None,
-        }
-    }
-
-    pub fn follow(&mut self, command: &CommandOut) {
-        if !command.valid {
-            return;
-        }
-        for side in Side::BOTH {
-            let arm = self.model.arm(side);
-            let palm = arm.palm_pose(&arm_q(side, &command.position_rad));
-            let blocked = self
-                .wall_half_width_m
-                .is_some_and(|half_width| palm.translation.vector.y.abs() < half_width);
-            if !blocked {
-                for index in side.arm() {
-                    self.position_rad[index] = command.position_rad[index];
-                }
-            }
-            for index in side.hand() {
-                if Some(index) != self.stuck_finger {
-                    self.position_rad[index] = command.position_rad[index];
-                }
-            }
-        }
-    }
-
-    pub fn state(&mut self) -> (JointState, HandSense) {
-        self.seq += 1;
-        let mut state = JointState::zeroed();
-        state.header.seq = self.seq;
-        state.position_rad = self.position_rad;
-        let mut sense = HandSense::zeroed();
-        sense.header.seq = self.seq;
-        for side in Side::BOTH {
-            for actuator in 0..5 {
-                let angle = self.position_rad[side.hand().start + actuator];
-                sense.force_n[side.index()][actuator] =
-                    (20.0 * (angle - self.contact_angle_rad)).max(0.0);
-            }
-        }
-        (state, sense)
-    }
-}
-
-pub fn hug_target() -> HugTarget {
-    HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: 0.2,
-        half_height_m: 0.125,
-    }
-}
-
-pub fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
-    let mut set = GraspSet::zeroed();
-    set.header.seq = seq;
-    set.count = 1;
-    set.candidates[0].joints_rad = *goal;
-    set.candidates[0].flags = grasp_flags::VALID;
-    set.candidates[0].score = 1.0;
-    set
-}
-
-/// The analytic hug of [`hug_target`].
+/// The analytic hug of the stand-in's default box.
 pub fn goal() -> [f64; DOF] {
     let model = RobotModel::own().expect("own model");
-    analytic_grasp(&model, &hug_target(), &HugShape::default()).expect("the hug is reachable")
+    bdg_rt::testkit::default_box_goal(&model).expect("the hug is reachable")
+}
+
+/// An operator's Rearm.
+pub fn rearm() -> OperatorCommand {
+    OperatorCommand {
+        header: Header::default(),
+        command: OperatorCommandKind::Rearm as u32,
+        reserved: 0,
+    }
+}
+
+/// The executor and the stand-in robot, stepped together.
+pub struct Rig {
+    pub executor: Executor,
+    pub robot: FakeRobot,
+    pub last: Option<CommandOut>,
+    pub visited: Vec<ExecutorState>,
+}
+
+impl Rig {
+    /// With nothing between the palms.
+    pub fn new(config: ExecutorConfig) -> Self {
+        let model = RobotModel::own().expect("own model");
+        Rig {
+            executor: Executor::new(&model, config).expect("valid config"),
+            robot: FakeRobot::new(&model),
+            last: None,
+            visited: Vec::new(),
+        }
+    }
+
+    /// With `object` between the palms.
+    pub fn with_object(config: ExecutorConfig, object: FakeObject) -> Self {
+        let mut rig = Rig::new(config);
+        rig.robot.object = Some(object);
+        rig
+    }
+
+    /// One cycle with fresh robot state and optional goal / operator command.
+    pub fn cycle(
+        &mut self,
+        grasp: Option<&GraspSet>,
+        operator: Option<&OperatorCommand>,
+    ) -> CommandOut {
+        let (state, sense) = self.robot.state();
+        self.cycle_with(&state, &sense, grasp, operator)
+    }
+
+    /// One cycle on the given robot state; asserts the safety envelope.
+    pub fn cycle_with(
+        &mut self,
+        state: &JointState,
+        sense: &HandSense,
+        grasp: Option<&GraspSet>,
+        operator: Option<&OperatorCommand>,
+    ) -> CommandOut {
+        let out = self.executor.step(&Observation {
+            joint_state: Some(state),
+            hand_sense: Some(sense),
+            grasp_set: grasp,
+            operator,
+        });
+        if let Some(previous) = self.last {
+            assert!(
+                self.executor
+                    .envelope()
+                    .admits(&previous.position_rad, &out.position_rad),
+                "command left the safety envelope in {:?}",
+                out.state
+            );
+        }
+        if out.valid {
+            self.last = Some(out);
+        }
+        if self.visited.last() != Some(&out.state) {
+            self.visited.push(out.state);
+        }
+        self.robot.follow(&out);
+        out
+    }
+
+    /// Cycles until `state` (true) or `max_cycles` ran out (false).
+    pub fn run_until(&mut self, state: ExecutorState, max_cycles: usize) -> bool {
+        for _ in 0..max_cycles {
+            if self.cycle(None, None).state == state {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Cycles until the executor reaches one of `states`, returning it (None: ran out).
+    pub fn run_until_any(
+        &mut self,
+        states: &[ExecutorState],
+        max_cycles: usize,
+    ) -> Option<ExecutorState> {
+        for _ in 0..max_cycles {
+            let state = self.cycle(None, None).state;
+            if states.contains(&state) {
+                return Some(state);
+            }
+        }
+        None
+    }
+
+    /// The executor's status as it would publish it.
+    pub fn status(&self) -> ExecutorStatus {
+        let mut status = ExecutorStatus::zeroed();
+        self.executor.fill_status(&mut status);
+        status
+    }
 }

@@ -50,10 +50,7 @@ pub enum SimError {
 /// Why a [`shm_schema::JointCommand`] was rejected (the previous targets stay in force).
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum CommandError {
-    /// A target was NaN, infinite or outside its joint limits.
+    /// An unknown mode, or a target NaN, infinite or outside its joint limits.
     #[error("command rejected: {0}")]
     Invalid(#[from] shm_schema::ValidationError),
-    /// The mode field holds no known [`shm_schema::CommandMode`].
-    #[error("command rejected: mode {0} is neither Position (1) nor Hold (2)")]
-    UnknownMode(u32),
 }

@@ -6,8 +6,8 @@ use rapier3d::dynamics::CoefficientCombineRule;
 use rapier3d::math::Vector;
 use rapier3d::prelude::PhysicsWorld;
 use shm_schema::{
-    check_positions, CommandMode, HandSense, Intrinsics, JointCommand, JointState, ObjectTruth,
-    RgbdFrame, Side, DOF, HAND_DOF, TAXELS_PER_HAND,
+    check_positions, validate_joint_command, HandSense, Intrinsics, JointCommand, JointState,
+    ObjectTruth, RgbdFrame, Side, DOF, HAND_DOF, TAXELS_PER_HAND,
 };
 
 use crate::camera::{CameraStats, HeadCamera};
@@ -130,11 +130,12 @@ impl SimWorld {
     /// rejects the whole command and the previous targets stay in force. `Hold` is tracked like
     /// `Position`: it carries the executor's last safe command.
     pub fn apply_command(&mut self, command: &JointCommand) -> Result<(), CommandError> {
-        if CommandMode::from_u32(command.mode).is_none() {
+        if let Err(error) = validate_joint_command(command) {
             self.rejected_commands += 1;
-            return Err(CommandError::UnknownMode(command.mode));
+            return Err(error.into());
         }
-        self.set_targets(&command.position_rad)
+        self.take_targets(&command.position_rad);
+        Ok(())
     }
 
     /// Sets the 26 servo targets directly (tests, scripted motion); validated like a command.
@@ -143,6 +144,12 @@ impl SimWorld {
             self.rejected_commands += 1;
             return Err(error.into());
         }
+        self.take_targets(targets_rad);
+        Ok(())
+    }
+
+    /// Validated targets into the servo channels (stuck channels keep theirs).
+    fn take_targets(&mut self, targets_rad: &[f64; DOF]) {
         for ((channel, target), stuck) in self
             .robot
             .channels
@@ -154,7 +161,6 @@ impl SimWorld {
                 channel.target_rad = *target;
             }
         }
-        Ok(())
     }
 
     /// Freezes (or releases) the servo target of channel `index` of the 26-vector: stuck, its

@@ -1,0 +1,324 @@
+//! The stages, one function each, in the paper's order: approach (q0 → q1 → q2), insertion
+//! (q2 → q*), hand preshape, squeeze, finger closing, lift (ending with the load check), hold.
+
+use nalgebra::{Isometry3, UnitQuaternion, Vector3, Vector6};
+use shm_schema::{ExecutorState, Reason, ReasonCode, Side, DOF};
+
+use super::ingest::CLOSING_DIGITS;
+use super::load::{carried_load_n, LoadEvidence, LoadVerdict};
+use super::machine::{Executor, LiftReference, SqueezeProgress};
+use super::plan::{segment_duration, Segment};
+use bdg_model::{arm_q, ARM_JOINTS};
+
+impl Executor {
+    fn palm_pose_of(&self, side: Side, q: &[f64; DOF]) -> Isometry3<f64> {
+        self.arms[side.index()].palm_pose(&arm_q(side, q))
+    }
+
+    pub(super) fn run_approach(&mut self) -> [f64; DOF] {
+        let Some(plan) = self.plan else {
+            return self.command_rad;
+        };
+        let segment = plan.approach[self.approach_segment.min(1)];
+        let elapsed = self.elapsed_s(self.segment_started_cycle);
+        let desired = segment.at(elapsed);
+        if segment.finished(elapsed) {
+            self.approach_segment += 1;
+            self.segment_started_cycle = self.cycle;
+            if self.approach_segment >= plan.approach_segments {
+                self.enter(ExecutorState::Insert);
+            }
+        }
+        desired
+    }
+
+    pub(super) fn run_insert(&mut self) -> [f64; DOF] {
+        let Some(plan) = self.plan else {
+            return self.command_rad;
+        };
+        let elapsed = self.elapsed_s(self.state_entered_cycle);
+        let desired = plan.insert.at(elapsed);
+        if plan.insert.finished(elapsed) {
+            self.advance();
+        }
+        desired
+    }
+
+    pub(super) fn begin_preshape(&mut self) {
+        let Some(plan) = self.plan else {
+            self.preshape = None;
+            return;
+        };
+        let mut target = self.command_rad;
+        for side in Side::BOTH {
+            let hand = side.hand();
+            target[hand.clone()].copy_from_slice(&plan.goal_rad[hand]);
+        }
+        let mut config = self.config;
+        config.min_segment_s = self.config.preshape_s;
+        let duration = segment_duration(
+            &self.arms,
+            &self.limits,
+            &self.command_rad,
+            &target,
+            self.config.palm_speed_slow_mps,
+            &config,
+        );
+        self.preshape = Some(Segment {
+            from_rad: self.command_rad,
+            to_rad: target,
+            duration_s: duration,
+        });
+    }
+
+    pub(super) fn run_preshape(&mut self) -> [f64; DOF] {
+        let Some(segment) = self.preshape else {
+            self.advance();
+            return self.command_rad;
+        };
+        let elapsed = self.elapsed_s(self.state_entered_cycle);
+        let desired = segment.at(elapsed);
+        if segment.finished(elapsed) {
+            self.advance();
+        }
+        desired
+    }
+
+    pub(super) fn begin_squeeze(&mut self) {
+        let left = self.palm_pose_of(Side::Left, &self.command_rad);
+        let right = self.palm_pose_of(Side::Right, &self.command_rad);
+        let midpoint = 0.5 * (left.translation.vector + right.translation.vector);
+        for (side, palm) in [(Side::Left, left), (Side::Right, right)] {
+            let toward_midpoint = midpoint - palm.translation.vector;
+            let direction = if toward_midpoint.norm() > 1e-6 {
+                toward_midpoint.normalize()
+            } else {
+                palm.rotation * Vector3::z()
+            };
+            let measured = self.palm_pose_of(side, &self.measured_rad);
+            self.squeeze[side.index()] = SqueezeProgress {
+                start_in_torso: palm.translation.vector,
+                direction_in_torso: direction,
+                orientation: palm.rotation,
+                travelled_m: 0.0,
+                previous_measured_in_torso: measured.translation.vector,
+                still_cycles: 0,
+                blocked: false,
+            };
+        }
+    }
+
+    /// Joint delta that moves `side`'s commanded palm toward the given pose.
+    fn track_palm(
+        &self,
+        side: Side,
+        target_in_torso: &Vector3<f64>,
+        orientation: &UnitQuaternion<f64>,
+    ) -> [f64; ARM_JOINTS] {
+        let arm = &self.arms[side.index()];
+        let q = arm_q(side, &self.command_rad);
+        let palm = arm.palm_pose(&q);
+        let position_error = target_in_torso - palm.translation.vector;
+        let orientation_error = (orientation * palm.rotation.inverse()).scaled_axis();
+        let twist = Vector6::new(
+            position_error.x,
+            position_error.y,
+            position_error.z,
+            orientation_error.x,
+            orientation_error.y,
+            orientation_error.z,
+        );
+        arm.dls_step(&q, &twist, self.config.differential_ik_damping)
+    }
+
+    pub(super) fn run_squeeze(&mut self) -> [f64; DOF] {
+        let mut desired = self.command_rad;
+        let step_m = self.config.squeeze_speed_mps * self.config.period_s;
+        for side in Side::BOTH {
+            let hand = side.index();
+            let measured = self
+                .palm_pose_of(side, &self.measured_rad)
+                .translation
+                .vector;
+            let commanded = self
+                .palm_pose_of(side, &self.command_rad)
+                .translation
+                .vector;
+            let progress = self.squeeze[hand];
+            if progress.blocked {
+                self.squeeze[hand].previous_measured_in_torso = measured;
+                continue;
+            }
+            let motion_m = (measured - progress.previous_measured_in_torso).norm();
+            let gap_m = (commanded - measured).dot(&progress.direction_in_torso);
+            let still = motion_m < self.config.squeeze_still_motion_m
+                && gap_m >= self.config.squeeze_min_gap_m;
+            let still_cycles = if still { progress.still_cycles + 1 } else { 0 };
+            self.squeeze[hand].still_cycles = still_cycles;
+            self.squeeze[hand].previous_measured_in_torso = measured;
+            if still_cycles >= self.config.squeeze_still_cycles {
+                self.squeeze[hand].blocked = true;
+                continue;
+            }
+            if progress.travelled_m >= self.config.squeeze_max_travel_m {
+                self.enter_fault(
+                    Reason::new(
+                        ReasonCode::SqueezeOutOfTravel,
+                        Reason::NO_JOINT,
+                        progress.travelled_m,
+                        self.config.squeeze_max_travel_m,
+                        self.cycle,
+                    )
+                    .on_side(side),
+                );
+                return self.command_rad;
+            }
+            let travelled = progress.travelled_m + step_m;
+            self.squeeze[hand].travelled_m = travelled;
+            let target = progress.start_in_torso + travelled * progress.direction_in_torso;
+            let delta = self.track_palm(side, &target, &progress.orientation);
+            for (offset, index) in side.arm().enumerate() {
+                desired[index] = self.command_rad[index] + delta[offset];
+            }
+        }
+        if self.squeeze.iter().all(|progress| progress.blocked) {
+            self.advance();
+        }
+        desired
+    }
+
+    pub(super) fn run_finger_close(&mut self) -> [f64; DOF] {
+        let mut desired = self.command_rad;
+        let step_rad = self.config.finger_speed_rad_s * self.config.period_s;
+        for side in Side::BOTH {
+            let hand = side.index();
+            for (slot, _digit) in CLOSING_DIGITS.iter().enumerate() {
+                if self.finger_done[hand][slot] {
+                    continue;
+                }
+                let index = side.hand().start + slot;
+                let upper = self.limits[index].upper_rad;
+                let touched = self.finger_force_n[hand][slot] > self.config.contact_force_n
+                    || self.digit_max_taxel[hand][slot] > self.config.tactile_threshold_raw;
+                let closed = self.command_rad[index] >= upper - 1e-9
+                    && self.measured_rad[index] >= upper - self.config.finger_closed_tolerance_rad;
+                if touched || closed {
+                    self.finger_done[hand][slot] = true;
+                } else {
+                    desired[index] = (self.command_rad[index] + step_rad).min(upper);
+                }
+            }
+        }
+        if self.finger_done.iter().flatten().all(|done| *done) {
+            self.advance();
+        }
+        desired
+    }
+
+    pub(super) fn begin_lift(&mut self) {
+        self.lifted_m = 0.0;
+        for side in Side::BOTH {
+            let palm = self.palm_pose_of(side, &self.command_rad);
+            self.lift[side.index()] = LiftReference {
+                start_in_torso: palm.translation.vector,
+                orientation: palm.rotation,
+            };
+        }
+    }
+
+    /// Palms up by the lift height, then — palms still — the load check: the next stage runs
+    /// only once the object is confirmed carried; a grasp that left it behind ends in Failed.
+    pub(super) fn run_lift(&mut self) -> [f64; DOF] {
+        let mut desired = self.command_rad;
+        let height = self.config.lift_height_m;
+        self.lifted_m =
+            (self.lifted_m + self.config.lift_speed_mps * self.config.period_s).min(height);
+        let mut worst_error_m: f64 = 0.0;
+        for side in Side::BOTH {
+            let reference = self.lift[side.index()];
+            let target = reference.start_in_torso + self.lifted_m * Vector3::z();
+            let commanded = self
+                .palm_pose_of(side, &self.command_rad)
+                .translation
+                .vector;
+            worst_error_m = worst_error_m.max((target - commanded).norm());
+            let delta = self.track_palm(side, &target, &reference.orientation);
+            for (offset, index) in side.arm().enumerate() {
+                desired[index] = self.command_rad[index] + delta[offset];
+            }
+        }
+        self.carried_load_n = self.measure_load_n();
+        if self.lifted_m >= height && worst_error_m < 0.002 {
+            match self.check_load() {
+                LoadVerdict::Carrying => self.advance(),
+                LoadVerdict::NoLoad(reason) | LoadVerdict::LostLoad(reason) => {
+                    self.enter_failed(reason)
+                }
+                LoadVerdict::Pending => {}
+            }
+        }
+        desired
+    }
+
+    pub(super) fn run_hold(&mut self) -> [f64; DOF] {
+        if self.keep_checking_load()
+            && self.elapsed_s(self.state_entered_cycle) >= self.config.hold_s
+        {
+            self.advance();
+        }
+        self.command_rad
+    }
+
+    pub(super) fn run_done(&mut self) -> [f64; DOF] {
+        self.keep_checking_load();
+        self.command_rad
+    }
+
+    /// In the hold and after: the confirmed load must stay. Returns false once it is lost
+    /// (the executor is then Failed). Without a lift nothing was confirmed and nothing is
+    /// checked: Done then means "grasped", not "lifted".
+    fn keep_checking_load(&mut self) -> bool {
+        if !self.load.confirmed() {
+            return true;
+        }
+        self.carried_load_n = self.measure_load_n();
+        match self.check_load() {
+            LoadVerdict::Carrying | LoadVerdict::Pending => true,
+            LoadVerdict::NoLoad(reason) | LoadVerdict::LostLoad(reason) => {
+                self.enter_failed(reason);
+                false
+            }
+        }
+    }
+
+    /// Vertical load on both palms from the measured joint torques, N (NaN when the arm
+    /// statics cannot be solved, which never counts as a load).
+    fn measure_load_n(&self) -> f64 {
+        let mut forces = [Vector3::zeros(); 2];
+        for side in Side::BOTH {
+            let q = arm_q(side, &self.measured_rad);
+            let torque = arm_q(side, &self.measured_effort_nm);
+            match self.arms[side.index()].palm_wrench_from_torques(&q, &torque) {
+                Some(wrench) => forces[side.index()] = wrench.fixed_rows::<3>(0).into_owned(),
+                None => return f64::NAN,
+            }
+        }
+        carried_load_n(&forces)
+    }
+
+    fn check_load(&mut self) -> LoadVerdict {
+        let mut usable = [true; 2];
+        for side in Side::BOTH {
+            let index = side.index();
+            // A pad that never felt the object although the squeeze found the palm blocked is
+            // dead, not evidence of a missing object (see `load.rs`).
+            usable[index] = self.palm_pad_seen[index] || !self.squeeze[index].blocked;
+        }
+        let evidence = LoadEvidence {
+            palm_contact_raw: self.palm_contact_raw,
+            palm_pad_usable: usable,
+            load_n: self.carried_load_n,
+        };
+        self.load.observe(&evidence, &self.config, self.cycle)
+    }
+}

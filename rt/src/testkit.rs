@@ -1,0 +1,238 @@
+//! A kinematic stand-in for the robot and its object, for the executor's tests, the soak, the
+//! no-allocation test and the benches (one implementation, used by all of them). The physics
+//! lives in the simulator; this stand-in only has to make every stage of the executor happen,
+//! from what the real robot would sense:
+//!
+//! - joints go where they are commanded, except an arm whose commanded palm would enter the
+//!   object's slab (|y| < half width, below its top): that arm stays put — the object blocks the
+//!   palm, so the squeeze ends;
+//! - a blocked palm's pad reads contact ([`PALM_CONTACT_RAW`]); a finger closed past
+//!   `contact_angle_rad` feels a force growing with the overshoot (so the finger stage ends);
+//! - once both palms press and rise, the object comes along ([`FakeObject::anchored`] keeps it on
+//!   the table instead) and its weight hangs from the palms: the arm joint torques become
+//!   `-Jᵀ w` for `w` = half the weight down at each palm, as a real arm's torque sensing reads;
+//! - [`FakeRobot::drop_object`] lets it fall out (a slip).
+
+use bdg_model::grasp::{analytic_grasp, GraspError, HugShape, HugTarget};
+use bdg_model::{arm_q, RobotModel, ARM_JOINTS};
+use nalgebra::{SVector, Vector3, Vector6};
+use shm_schema::{Digit, GraspSet, HandSense, Header, JointState, Side, Zeroable, DOF, PADS};
+
+use crate::executor::CommandOut;
+
+/// What a pressing palm pad reads, raw.
+pub const PALM_CONTACT_RAW: u16 = 2000;
+/// Gravity, m/s².
+const GRAVITY_MPS2: f64 = 9.81;
+
+/// The object between the palms: a slab across the torso's y axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FakeObject {
+    /// Half its width between the palms, m.
+    pub half_width_m: f64,
+    /// Height of its top face, m (a palm above it touches nothing).
+    pub top_z_m: f64,
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Too heavy or stuck: it never leaves the table; rising palms slide off its top.
+    pub anchored: bool,
+}
+
+impl FakeObject {
+    /// The 40 cm wide, 25 cm tall, 2 kg box of the tests, on a table at z = 0.
+    pub const DEFAULT_BOX: FakeObject = FakeObject {
+        half_width_m: 0.2,
+        top_z_m: 0.25,
+        mass_kg: 2.0,
+        anchored: false,
+    };
+}
+
+/// The stand-in robot (see the module doc).
+#[derive(Clone, Debug)]
+pub struct FakeRobot {
+    /// The robot model it moves.
+    pub model: RobotModel,
+    /// Joint positions, rad.
+    pub position_rad: [f64; DOF],
+    /// Seq of the last state handed out.
+    pub seq: u64,
+    /// The object, if any.
+    pub object: Option<FakeObject>,
+    /// Finger angle at which a digit touches, rad.
+    pub contact_angle_rad: f64,
+    /// A channel of the 26-vector that does not move.
+    pub stuck_finger: Option<usize>,
+    /// Every taxel reads 0 (dead pads).
+    pub dead_pads: bool,
+    blocked: [bool; 2],
+    /// Commanded palm height when both palms first pressed the object, m.
+    grip_z_m: Option<f64>,
+    /// How far the object has been lifted off the table, m.
+    object_lift_m: f64,
+    dropped: bool,
+}
+
+impl FakeRobot {
+    /// At the zero pose, with no object.
+    pub fn new(model: &RobotModel) -> Self {
+        FakeRobot {
+            model: model.clone(),
+            position_rad: [0.0; DOF],
+            seq: 0,
+            object: None,
+            contact_angle_rad: 0.6,
+            stuck_finger: None,
+            dead_pads: false,
+            blocked: [false; 2],
+            grip_z_m: None,
+            object_lift_m: 0.0,
+            dropped: false,
+        }
+    }
+
+    /// With `object` between the palms.
+    pub fn with_object(model: &RobotModel, object: FakeObject) -> Self {
+        let mut robot = FakeRobot::new(model);
+        robot.object = Some(object);
+        robot
+    }
+
+    /// The object falls out of the palms (and is gone).
+    pub fn drop_object(&mut self) {
+        self.dropped = true;
+    }
+
+    /// A new object where the dropped one was (the next grasp finds it again).
+    pub fn restore_object(&mut self) {
+        self.dropped = false;
+    }
+
+    /// How far the object is off the table, m.
+    pub fn object_lift_m(&self) -> f64 {
+        self.object_lift_m
+    }
+
+    /// Move toward `command_rad` (see the module doc for what blocks). A blocked arm keeps its
+    /// joints; the object, once gripped by both palms, rises with the commanded palms.
+    pub fn follow_rad(&mut self, command_rad: &[f64; DOF]) {
+        let object = self.object.filter(|_| !self.dropped);
+        let mut commanded_z = [0.0; 2];
+        for side in Side::BOTH {
+            let palm = self
+                .model
+                .arm(side)
+                .palm_pose(&arm_q(side, command_rad))
+                .translation
+                .vector;
+            commanded_z[side.index()] = palm.z;
+            let blocked = object.is_some_and(|object| {
+                palm.y.abs() < object.half_width_m && palm.z < object.top_z_m + self.object_lift_m
+            });
+            self.blocked[side.index()] = blocked;
+            if !blocked {
+                for index in side.arm() {
+                    self.position_rad[index] = command_rad[index];
+                }
+            }
+            for index in side.hand() {
+                if Some(index) != self.stuck_finger {
+                    self.position_rad[index] = command_rad[index];
+                }
+            }
+        }
+        let palm_z = 0.5 * (commanded_z[0] + commanded_z[1]);
+        let gripped = self.blocked == [true, true];
+        match (object, gripped, self.grip_z_m) {
+            (Some(object), true, Some(grip_z)) if !object.anchored => {
+                self.object_lift_m = (palm_z - grip_z).max(0.0);
+            }
+            (Some(_), true, None) => self.grip_z_m = Some(palm_z),
+            (_, false, _) => {
+                self.grip_z_m = None;
+                self.object_lift_m = 0.0;
+            }
+            _ => {}
+        }
+    }
+
+    /// Follow an executor output (ignored before it is valid).
+    pub fn follow(&mut self, command: &CommandOut) {
+        if command.valid {
+            self.follow_rad(&command.position_rad);
+        }
+    }
+
+    /// Whether both palms hold the object off the table.
+    pub fn carrying(&self) -> bool {
+        self.blocked == [true, true] && self.object_lift_m > 0.0
+    }
+
+    /// Write the robot's measurement into `state` and `sense` with a new seq (headers keep
+    /// `stamp_ns` and `source` as they are; taxels the stand-in does not model are zeroed).
+    pub fn fill(&mut self, state: &mut JointState, sense: &mut HandSense) {
+        self.seq += 1;
+        state.header.seq = self.seq;
+        state.position_rad = self.position_rad;
+        state.velocity_rad_s = [0.0; DOF];
+        state.effort_nm = [0.0; DOF];
+        sense.header.seq = self.seq;
+        sense.force_n = [[0.0; 6]; 2];
+        let palm = PADS.iter().find(|pad| pad.digit == Digit::Palm);
+        let mass = self.object.map_or(0.0, |object| object.mass_kg);
+        for side in Side::BOTH {
+            for actuator in 0..5 {
+                let angle = self.position_rad[side.hand().start + actuator];
+                sense.force_n[side.index()][actuator] =
+                    (20.0 * (angle - self.contact_angle_rad)).max(0.0);
+            }
+            let taxels = &mut sense.tactile[side.index()];
+            taxels.fill(0);
+            if let Some(pad) = palm {
+                if self.blocked[side.index()] && !self.dead_pads {
+                    taxels[pad.offset + pad.len() / 2] = PALM_CONTACT_RAW;
+                }
+            }
+            if self.carrying() {
+                // Half the weight hangs from each palm: τ = -Jᵀ w.
+                let q = arm_q(side, &self.position_rad);
+                let jacobian = self.model.arm(side).jacobian(&q);
+                let wrench = Vector6::new(0.0, 0.0, -0.5 * mass * GRAVITY_MPS2, 0.0, 0.0, 0.0);
+                let torque: SVector<f64, ARM_JOINTS> = -(jacobian.transpose() * wrench);
+                for (offset, index) in side.arm().enumerate() {
+                    state.effort_nm[index] = torque[offset];
+                }
+            }
+        }
+    }
+
+    /// The next measurement, in fresh messages.
+    pub fn state(&mut self) -> (JointState, HandSense) {
+        let mut state = JointState::zeroed();
+        let mut sense = HandSense::zeroed();
+        self.fill(&mut state, &mut sense);
+        (state, sense)
+    }
+}
+
+/// A one-candidate grasp set with header seq `seq`.
+pub fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
+    GraspSet::one_candidate(
+        goal,
+        Header {
+            seq,
+            ..Header::default()
+        },
+    )
+}
+
+/// The analytic hug of [`FakeObject::DEFAULT_BOX`] standing 0.45 m in front of the torso.
+pub fn default_box_goal(model: &RobotModel) -> Result<[f64; DOF], GraspError> {
+    let object = FakeObject::DEFAULT_BOX;
+    let target = HugTarget {
+        centroid_in_torso: Vector3::new(0.45, 0.0, 0.5 * object.top_z_m),
+        half_width_m: object.half_width_m,
+        half_height_m: 0.5 * object.top_z_m,
+    };
+    analytic_grasp(model, &target, &HugShape::default())
+}

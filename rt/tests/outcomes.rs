@@ -1,0 +1,233 @@
+//! The executor says what became of a grasp: Done only with the object carried (the load check
+//! after the lift and through the hold, from the robot's own sensing), Failed with a reason
+//! otherwise; a goal that arrives while busy is refused and counted; of a grasp set the best
+//! plannable candidate runs and the others' refusals are reported.
+
+mod common;
+
+use bdg_rt::executor::ExecutorConfig;
+use common::{goal, grasp_set, rearm, FakeObject, Rig};
+use shm_schema::{
+    grasp_flags, ExecutorState, GraspCandidate, GraspSet, Header, ReasonCode, Side, Zeroable,
+};
+
+const MAX_CYCLES: usize = 3000;
+
+fn end_of_grasp(rig: &mut Rig) -> Option<ExecutorState> {
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    rig.run_until_any(
+        &[
+            ExecutorState::Done,
+            ExecutorState::Failed,
+            ExecutorState::Fault,
+        ],
+        MAX_CYCLES,
+    )
+}
+
+#[test]
+fn an_object_that_stays_on_the_table_ends_in_failed_no_load_never_done() {
+    let anchored = FakeObject {
+        anchored: true,
+        ..FakeObject::DEFAULT_BOX
+    };
+    let mut rig = Rig::with_object(ExecutorConfig::default(), anchored);
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Failed));
+    let fault = rig.executor.fault();
+    assert_eq!(fault.code(), ReasonCode::NoLoad, "{fault}");
+    assert_eq!(fault.stage(), Some(ExecutorState::Lift));
+    assert!(fault.side().is_some());
+    assert!(
+        fault.to_string().contains("palm feels no contact"),
+        "{fault}"
+    );
+    assert!(!rig.visited.contains(&ExecutorState::Hold));
+    // Failed keeps still (Position mode, the last command) and stays there.
+    let held = *rig.executor.command_rad();
+    for _ in 0..50 {
+        let out = rig.cycle(None, None);
+        assert_eq!(out.state, ExecutorState::Failed);
+        assert_eq!(out.position_rad, held);
+    }
+    // Rearm leaves it; a new goal is taken again.
+    assert_eq!(rig.cycle(None, Some(&rearm())).state, ExecutorState::Idle);
+    rig.robot.object = Some(FakeObject::DEFAULT_BOX);
+    rig.cycle(Some(&grasp_set(&goal(), 2)), None);
+    assert_eq!(rig.executor.state(), ExecutorState::Approach);
+}
+
+#[test]
+fn a_load_that_slips_out_in_the_hold_is_lost_within_the_check_cycles() {
+    let config = ExecutorConfig::default();
+    let mut rig = Rig::with_object(config, FakeObject::DEFAULT_BOX);
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(rig.run_until(ExecutorState::Hold, MAX_CYCLES));
+    for _ in 0..10 {
+        assert_eq!(rig.cycle(None, None).state, ExecutorState::Hold);
+    }
+    rig.robot.drop_object();
+    let dropped_at = rig.executor.cycle();
+    assert!(rig.run_until(ExecutorState::Failed, 50));
+    let fault = rig.executor.fault();
+    assert!(
+        matches!(
+            fault.code(),
+            ReasonCode::LostLoad | ReasonCode::LostLoadWeight
+        ),
+        "{fault}"
+    );
+    assert_eq!(fault.stage(), Some(ExecutorState::Hold));
+    // The drop is seen in the first cycle after it; the verdict needs the check cycles.
+    assert_eq!(
+        fault.cycle,
+        dropped_at + 1 + u64::from(config.load_check_cycles),
+        "{fault}"
+    );
+    assert!(!rig.visited.contains(&ExecutorState::Done));
+}
+
+#[test]
+fn a_load_lost_after_done_turns_done_into_failed() {
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Done));
+    rig.robot.drop_object();
+    assert!(rig.run_until(ExecutorState::Failed, 50));
+    assert_eq!(rig.executor.fault().stage(), Some(ExecutorState::Done));
+}
+
+#[test]
+fn dead_palm_pads_leave_the_weight_to_decide() {
+    // The box is carried: its weight on the palms confirms it although the pads read nothing.
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
+    rig.robot.dead_pads = true;
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Done));
+    // Left on the table, it weighs nothing on the palms.
+    let anchored = FakeObject {
+        anchored: true,
+        ..FakeObject::DEFAULT_BOX
+    };
+    let mut rig = Rig::with_object(ExecutorConfig::default(), anchored);
+    rig.robot.dead_pads = true;
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Failed));
+    let fault = rig.executor.fault();
+    assert_eq!(fault.code(), ReasonCode::NoLoadWeight, "{fault}");
+    assert!(fault.to_string().contains(" N"), "{fault}");
+}
+
+#[test]
+fn a_grasp_set_while_busy_is_refused_counted_and_reported() {
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(rig.run_until(ExecutorState::Insert, MAX_CYCLES));
+    let out = rig.cycle(Some(&grasp_set(&goal(), 2)), None);
+    assert_eq!(out.state, ExecutorState::Insert);
+    let status = rig.status();
+    assert_eq!(status.rejected_goals, 1);
+    assert_eq!(status.goal_seq, 1);
+    let reason = status.last_rejection;
+    assert_eq!(reason.code(), ReasonCode::Busy);
+    assert_eq!(reason.stage(), Some(ExecutorState::Insert));
+    assert_eq!(reason.value, 2.0);
+    assert!(
+        reason
+            .to_string()
+            .starts_with("grasp set 2 arrived while the executor was in Insert"),
+        "{reason}"
+    );
+}
+
+/// A left arm pose inside the joint limits whose pre-grasp (backed off 8 cm along the palm
+/// normal) has no IK solution near it.
+const UNPLANNABLE_LEFT_ARM: [f64; 7] = [-0.97, 3.03, -2.64, 2.32, 0.46, -0.21, -1.22];
+
+fn candidate(joints_rad: [f64; shm_schema::DOF], score: f64, flags: u32) -> GraspCandidate {
+    GraspCandidate {
+        joints_rad,
+        score,
+        flags,
+        reserved: 0,
+    }
+}
+
+#[test]
+fn the_best_plannable_candidate_runs_and_the_refusals_are_reported() {
+    let mut unplannable = goal();
+    unplannable[Side::Left.arm()].copy_from_slice(&UNPLANNABLE_LEFT_ARM);
+    let mut nan = goal();
+    nan[3] = f64::NAN;
+    let mut set = GraspSet::zeroed();
+    set.header = Header {
+        seq: 5,
+        ..Header::default()
+    };
+    set.count = 4;
+    set.candidates[0] = candidate(goal(), 0.2, grasp_flags::VALID);
+    set.candidates[1] = candidate(unplannable, 0.9, grasp_flags::VALID);
+    set.candidates[2] = candidate(goal(), 0.95, 0);
+    set.candidates[3] = candidate(nan, 0.99, grasp_flags::VALID);
+
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
+    rig.cycle(None, None);
+    // First cycle: the best executable candidate (1) is planned and refused.
+    assert_eq!(rig.cycle(Some(&set), None).state, ExecutorState::Idle);
+    // Next cycle: candidate 0 plans and runs.
+    assert_eq!(rig.cycle(None, None).state, ExecutorState::Approach);
+    let status = rig.status();
+    assert_eq!(status.goal_seq, 5);
+    assert_eq!(status.goal_candidate, 0);
+    assert_eq!(status.rejected_goals, 0);
+    assert_eq!(status.candidates_refused, 3);
+    let refusals = status.candidate_refusals;
+    assert_eq!(refusals[0].code(), ReasonCode::None);
+    assert_eq!(refusals[1].code(), ReasonCode::PlanningFailed);
+    assert_eq!(refusals[1].side(), Some(Side::Left));
+    assert!(refusals[1]
+        .to_string()
+        .contains("left palm pose could not be planned"));
+    assert_eq!(refusals[2].code(), ReasonCode::CandidateFlaggedInvalid);
+    assert_eq!(refusals[3].code(), ReasonCode::NonFinite);
+    assert_eq!(refusals[3].joint, 3);
+    assert_eq!(end_state(&mut rig), Some(ExecutorState::Done));
+}
+
+fn end_state(rig: &mut Rig) -> Option<ExecutorState> {
+    rig.run_until_any(
+        &[
+            ExecutorState::Done,
+            ExecutorState::Failed,
+            ExecutorState::Fault,
+        ],
+        MAX_CYCLES,
+    )
+}
+
+#[test]
+fn a_set_whose_every_candidate_is_unplannable_is_rejected_with_the_best_ones_reason() {
+    let mut unplannable = goal();
+    unplannable[Side::Left.arm()].copy_from_slice(&UNPLANNABLE_LEFT_ARM);
+    let mut set = GraspSet::zeroed();
+    set.header.seq = 9;
+    set.count = 2;
+    set.candidates[0] = candidate(unplannable, 0.5, grasp_flags::VALID);
+    set.candidates[1] = candidate(unplannable, 0.7, grasp_flags::VALID);
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    rig.cycle(Some(&set), None);
+    // While the second candidate waits for its cycle, another set is refused as busy.
+    rig.cycle(Some(&grasp_set(&goal(), 10)), None);
+    assert_eq!(rig.status().last_rejection.code(), ReasonCode::Busy);
+    for _ in 0..3 {
+        assert_eq!(rig.cycle(None, None).state, ExecutorState::Idle);
+    }
+    let status = rig.status();
+    assert_eq!(status.rejected_goals, 2);
+    assert_eq!(status.candidates_refused, 2);
+    assert_eq!(status.last_rejection.code(), ReasonCode::PlanningFailed);
+    assert_eq!(status.goal_seq, 0);
+    // Idle again: the next set is taken.
+    rig.cycle(Some(&grasp_set(&goal(), 11)), None);
+    assert_eq!(rig.executor.state(), ExecutorState::Approach);
+}
