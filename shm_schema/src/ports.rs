@@ -297,6 +297,14 @@ impl Qos {
         enable_safe_overflow: true,
     };
 
+    /// Ground truth, judged sample by sample (a dip between two polls must not go unseen): a
+    /// buffer of 64 samples, 1.3 s at 50 Hz, and more than a second of lock-step at 4× real
+    /// time.
+    pub const TRUTH: Qos = Qos {
+        subscriber_max_buffer_size: 64,
+        ..Qos::STREAM
+    };
+
     /// Goals and commands that several tools may send (GraspSet, OperatorCommand).
     pub const GOAL: Qos = Qos {
         max_publishers: 4,
@@ -390,7 +398,7 @@ topic!(JointState, Qos::STREAM, joint_state);
 topic!(HandSense, Qos::STREAM, hand_sense);
 topic!(JointCommand, Qos::STREAM, joint_command);
 topic!(ExecutorStatus, Qos::STREAM, executor_status);
-topic!(ObjectTruth, Qos::STREAM, object_truth);
+topic!(ObjectTruth, Qos::TRUTH, object_truth);
 topic!(GraspSet, Qos::GOAL, grasp_set);
 topic!(OperatorCommand, Qos::GOAL, operator_command);
 topic!(SimFault, Qos::GOAL, sim_fault);
@@ -688,6 +696,32 @@ impl<T: Topic> Subscriber<T> {
         Ok(newest.map(|sample| Latest { sample, skipped }))
     }
 
+    /// Visit every sample that arrived since the last call, oldest first (for a receiver that
+    /// must see each one: the judge, the recorder). Returns how many were visited.
+    pub fn for_each_new(&self, mut visit: impl FnMut(&T)) -> Result<usize, PortError> {
+        let mut received = 0usize;
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => {
+                    received += 1;
+                    visit(sample.payload());
+                }
+                Ok(None) => break,
+                Err(source) => {
+                    self.received_total
+                        .set(self.received_total.get() + received as u64);
+                    return Err(PortError::Receive {
+                        service: self.service,
+                        source,
+                    });
+                }
+            }
+        }
+        self.received_total
+            .set(self.received_total.get() + received as u64);
+        Ok(received)
+    }
+
     /// Copy the newest sample into `out`; true if there was one (else `out` is untouched).
     pub fn latest_into(&self, out: &mut T) -> Result<bool, PortError> {
         match self.latest()? {
@@ -969,6 +1003,27 @@ mod tests {
         );
         assert!(!subscriber.latest_into(&mut copy).expect("receive"));
         assert_eq!(copy.header.seq, n, "untouched when nothing new");
+    }
+
+    #[test]
+    fn every_truth_sample_is_visited_in_order() {
+        let names = unique_names();
+        let node = open_node("ports-test-each").expect("node");
+        let publisher = Publisher::<ObjectTruth>::for_topic(&node, &names).expect("publisher");
+        let subscriber = Subscriber::<ObjectTruth>::for_topic(&node, &names).expect("subscriber");
+        let mut truth = ObjectTruth::zeroed();
+        for seq in 1..=40 {
+            truth.header.seq = seq;
+            publisher.publish(&truth).expect("publish");
+        }
+        let mut seen = Vec::new();
+        let visited = subscriber
+            .for_each_new(|sample| seen.push(sample.header.seq))
+            .expect("receive");
+        assert_eq!(visited, 40);
+        assert_eq!(seen, (1..=40).collect::<Vec<u64>>());
+        assert_eq!(subscriber.for_each_new(|_| ()).expect("receive"), 0);
+        assert_eq!(subscriber.received_total(), 40);
     }
 
     #[test]

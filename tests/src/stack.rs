@@ -148,12 +148,8 @@ pub struct Stack {
 
 /// Copy every waiting sample of `subscriber` into `out` (in order, none dropped).
 fn drain<T: Topic, U>(subscriber: &Subscriber<T>, out: &mut Vec<U>, map: impl Fn(&T) -> U) {
-    loop {
-        match subscriber.raw().receive() {
-            Ok(Some(sample)) => out.push(map(sample.payload())),
-            Ok(None) => return,
-            Err(error) => panic!("cannot receive on {}: {error:?}", subscriber.service()),
-        }
+    if let Err(error) = subscriber.for_each_new(|sample| out.push(map(sample))) {
+        panic!("cannot receive on {}: {error}", subscriber.service());
     }
 }
 

@@ -979,7 +979,10 @@ fn an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done() {
     // The fault applies from the simulator's next period; the object falls within a few
     // periods and the verdict needs `load_check_cycles` (3) more.
     let after = end_fault.cycle.saturating_sub(slip_cycle);
-    assert!(after <= 15, "lost load reported {after} cycles after the slip: {end_fault}");
+    assert!(
+        after <= 15,
+        "lost load reported {after} cycles after the slip: {end_fault}"
+    );
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -11,8 +11,8 @@ use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
 use bdg_model::RobotModel;
 use shm_schema::ports::{open_node, Publisher, Subscriber};
 use shm_schema::{
-    grasp_flags, source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud,
-    ObjectTruth, ServiceNames, Zeroable,
+    source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud, ObjectTruth,
+    ServiceNames, Zeroable,
 };
 
 use crate::config::StackConfig;
@@ -210,10 +210,12 @@ fn supervise(
                 cloud_reported = true;
             }
         }
-        while truth_sub.latest_into(&mut truth)? {
-            have_truth = true;
-            judge.observe(&truth);
-        }
+        // Every sample the simulator published since the last poll, not only the newest.
+        let received = truth_sub.for_each_new(|sample| {
+            judge.observe(sample);
+            truth = *sample;
+        })?;
+        have_truth |= received > 0;
         let state = ExecutorState::from_u32(status.state).unwrap_or(ExecutorState::Fault);
         if state != last_state && have_status {
             println!(
@@ -229,12 +231,7 @@ fn supervise(
                 let target = hug_target(&truth)?;
                 let goal = analytic_grasp(model, &target, &HugShape::default())
                     .context("no analytic grasp")?;
-                let mut set = GraspSet::zeroed();
-                set.header = Header::now(1, source::LAUNCHER);
-                set.count = 1;
-                set.candidates[0].joints_rad = goal;
-                set.candidates[0].score = 1.0;
-                set.candidates[0].flags = grasp_flags::VALID;
+                let set = GraspSet::one_candidate(&goal, Header::now(1, source::LAUNCHER));
                 grasp_pub.publish(&set)?;
                 judge.start(&truth);
                 goal_sent_at = Some(Instant::now());
@@ -253,8 +250,17 @@ fn supervise(
                 return Ok(ExitCode::from(1));
             }
             let verdict = judge.verdict();
+            let missed = if verdict.missed_samples > 0 {
+                format!(
+                    " ({} of {} truth samples missed)",
+                    verdict.missed_samples,
+                    verdict.samples + verdict.missed_samples
+                )
+            } else {
+                String::new()
+            };
             let summary = format!(
-                "object lifted {:.3} m, held {:.2} s, {:.1} s after the goal (sim time); \
+                "object lifted {:.3} m, held {:.2} s, {:.1} s after the goal (sim time){missed}; \
                  executor {}, {} deadline misses, worst lateness {:.2} ms",
                 verdict.max_lift_m,
                 verdict.hold_s,
@@ -269,6 +275,10 @@ fn supervise(
             }
             if state == ExecutorState::Fault {
                 println!("bdg demo: FAILURE — {summary}; fault: {}", status.fault);
+                return Ok(ExitCode::from(1));
+            }
+            if state == ExecutorState::Failed {
+                println!("bdg demo: FAILURE — {summary}; {}", status.fault);
                 return Ok(ExitCode::from(1));
             }
             if state == ExecutorState::Done && done_at_sim_s.is_none() {
