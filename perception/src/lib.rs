@@ -218,10 +218,13 @@ pub fn fill_object_cloud(perceived: &Perceived, cloud: &mut ObjectCloud) {
 /// Age of `frame` at `now_ns` (CLOCK_MONOTONIC), checked against `max_age_ms`. A stamp in the
 /// future (another clock) reads as age 0.
 pub fn check_fresh(frame: &RgbdFrame, now_ns: u64, max_age_ms: f64) -> Result<(), PerceptionError> {
-    let age_ms = now_ns.saturating_sub(frame.header.stamp_ns) as f64 * 1e-6;
-    if age_ms > max_age_ms {
-        Err(PerceptionError::StaleFrame { age_ms, max_age_ms })
-    } else {
-        Ok(())
-    }
+    shm_schema::check_age(frame.header.stamp_ns, now_ns, max_age_ms).map_err(|error| match error {
+        shm_schema::ValidationError::Stale { age_ms, max_age_ms } => {
+            PerceptionError::StaleFrame { age_ms, max_age_ms }
+        }
+        _ => PerceptionError::StaleFrame {
+            age_ms: f64::NAN,
+            max_age_ms,
+        },
+    })
 }

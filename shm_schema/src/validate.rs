@@ -96,6 +96,14 @@ pub enum ValidationError {
         /// Index in the set.
         candidate: usize,
     },
+    /// A message was older than allowed.
+    #[error("message is {age_ms:.1} ms old, older than the {max_age_ms:.1} ms allowed")]
+    Stale {
+        /// Its age, ms.
+        age_ms: f64,
+        /// The most allowed, ms.
+        max_age_ms: f64,
+    },
     /// A command's mode was not a known [`CommandMode`].
     #[error("command mode {mode} is unknown (1 position, 2 hold)")]
     UnknownMode {
@@ -170,6 +178,9 @@ impl ValidationError {
                 0.0,
                 cycle,
             ),
+            ValidationError::Stale { age_ms, max_age_ms } => {
+                Reason::new(ReasonCode::StaleRobotState, none, age_ms, max_age_ms, cycle)
+            }
             ValidationError::UnknownMode { mode } => {
                 Reason::new(ReasonCode::Malformed, none, f64::from(mode), 0.0, cycle)
             }
@@ -345,6 +356,18 @@ pub fn validate_grasp_set(set: &GraspSet) -> Result<RankedCandidates, Validation
         return Err(first_goal_error.unwrap_or(ValidationError::NoValidCandidate));
     }
     Ok(ranked)
+}
+
+/// Freshness by age: a message stamped at `stamp_ns` (CLOCK_MONOTONIC) is fresh at `now_ns` if
+/// it is at most `max_age_ms` old. A stamp from the future counts as age 0.
+pub fn check_age(stamp_ns: u64, now_ns: u64, max_age_ms: f64) -> Result<(), ValidationError> {
+    let age_ms = now_ns.saturating_sub(stamp_ns) as f64 * 1e-6;
+    // NaN allows nothing.
+    if age_ms <= max_age_ms {
+        Ok(())
+    } else {
+        Err(ValidationError::Stale { age_ms, max_age_ms })
+    }
 }
 
 /// Freshness by sequence number: a message is new only if its seq is above the last accepted.
@@ -523,6 +546,17 @@ mod tests {
             validate_joint_command(&command),
             Err(ValidationError::NonFinite { joint: 9, .. })
         ));
+    }
+
+    #[test]
+    fn age_is_measured_against_the_monotonic_stamp() {
+        assert!(check_age(1_000_000_000, 1_040_000_000, 50.0).is_ok());
+        assert!(matches!(
+            check_age(1_000_000_000, 1_060_000_000, 50.0),
+            Err(ValidationError::Stale { age_ms, .. }) if (age_ms - 60.0).abs() < 1e-9
+        ));
+        assert!(check_age(2_000_000_000, 1_000_000_000, 0.0).is_ok());
+        assert!(check_age(0, 1, f64::NAN).is_err());
     }
 
     #[test]
