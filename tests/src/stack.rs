@@ -633,7 +633,7 @@ impl Stack {
     }
 
     /// Send a goal and run the grasp until Done (and `settle_s` of wall time after it, for the
-    /// object to show it is held) or Fault, or `timeout_s`.
+    /// object to show it is held), Failed or Fault, or `timeout_s`.
     pub fn run_grasp(&mut self, timeout_s: f64, settle_s: f64) -> GraspResult {
         self.wait_state(ExecutorState::Idle, 5.0);
         let wall = Instant::now();
@@ -641,9 +641,12 @@ impl Stack {
         let start_truth = *self.truth();
         let start_z = start_truth.object_in_torso.translation_m[2];
         let first = self.truths.len();
-        self.wait_until("the grasp ends in Done or Fault", timeout_s, |s| {
+        self.wait_until("the grasp ends in Done, Failed or Fault", timeout_s, |s| {
             s.status().goal_seq == seq
-                && matches!(s.state(), ExecutorState::Done | ExecutorState::Fault)
+                && matches!(
+                    s.state(),
+                    ExecutorState::Done | ExecutorState::Failed | ExecutorState::Fault
+                )
         });
         if self.state() == ExecutorState::Done {
             self.sleep(Duration::from_secs_f64(settle_s));
