@@ -13,9 +13,8 @@ use shm_schema::{
 
 const MAX_CYCLES: usize = 3000;
 
-fn end_of_grasp(rig: &mut Rig) -> Option<ExecutorState> {
-    rig.cycle(None, None);
-    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+/// Cycles until the grasp ends: Done, Failed or Fault.
+fn end_state(rig: &mut Rig) -> Option<ExecutorState> {
     rig.run_until_any(
         &[
             ExecutorState::Done,
@@ -24,6 +23,13 @@ fn end_of_grasp(rig: &mut Rig) -> Option<ExecutorState> {
         ],
         MAX_CYCLES,
     )
+}
+
+/// The default box's hug from Idle to its end.
+fn end_of_grasp(rig: &mut Rig) -> Option<ExecutorState> {
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    end_state(rig)
 }
 
 #[test]
@@ -191,17 +197,6 @@ fn the_best_plannable_candidate_runs_and_the_refusals_are_reported() {
     assert_eq!(refusals[3].code(), ReasonCode::NonFinite);
     assert_eq!(refusals[3].joint, 3);
     assert_eq!(end_state(&mut rig), Some(ExecutorState::Done));
-}
-
-fn end_state(rig: &mut Rig) -> Option<ExecutorState> {
-    rig.run_until_any(
-        &[
-            ExecutorState::Done,
-            ExecutorState::Failed,
-            ExecutorState::Fault,
-        ],
-        MAX_CYCLES,
-    )
 }
 
 #[test]
