@@ -7,6 +7,7 @@
 //!
 //! Receivers validate every value with [`validate`] before acting on it.
 
+pub mod access;
 pub mod layout;
 pub mod messages;
 pub mod ports;

@@ -50,6 +50,7 @@ use iceoryx2::service::builder::event::EventOpenOrCreateError;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::service_name::ServiceNameError;
 
+use crate::access::{self, AccessError};
 use crate::messages::{
     ExecutorStatus, GraspSet, HandSense, JointCommand, JointState, ObjectCloud, ObjectTruth,
     OperatorCommand, RgbdFrame, SimFault, Zeroable,
@@ -228,6 +229,10 @@ pub enum PortError {
         /// iceoryx2's reason.
         source: ConnectionFailure,
     },
+    /// The stack's shared-memory files could not be made owner-only, or one belongs to someone
+    /// else (see [`crate::access`]).
+    #[error("shared memory not private: {0}")]
+    Access(#[from] AccessError),
     /// Waiting for an event failed (a signal interrupts it: see [`PortError::is_interrupt`]).
     #[error("cannot wait on {service:?}: {source:?}")]
     Wait {
@@ -409,18 +414,31 @@ pub fn open_node(name: &str) -> Result<Node<Ipc>, PortError> {
 
 /// [`open_node`] with an explicit signal mode: a process that installs its own SIGINT/SIGTERM
 /// handler (the real-time executor) passes [`SignalHandlingMode::Disabled`].
+///
+/// Every node of the stack is made here, with [`access::ipc_config`]: its files live in a
+/// private directory and its segments are owner-only (see [`crate::access`] for how, and for
+/// what iceoryx2 leaves open).
 pub fn open_node_with(name: &str, signals: SignalHandlingMode) -> Result<Node<Ipc>, PortError> {
     let label = Label::new(name);
     let node_name = NodeName::new(name).map_err(|_| PortError::BadNodeName { name: label })?;
+    access::prepare_private_dir(access::ipc_root_dir())?;
     remove_dead_nodes();
-    NodeBuilder::new()
+    let node = NodeBuilder::new()
         .name(&node_name)
+        .config(access::ipc_config())
         .signal_handling_mode(signals)
         .create::<Ipc>()
         .map_err(|source| PortError::CreateNode {
             name: label,
             source,
-        })
+        })?;
+    // The global management segment is created world-writable by iceoryx2; narrow it (and
+    // anything else of ours) now that it exists.
+    access::restrict_shared_memory(
+        std::path::Path::new(access::SHM_DIR),
+        access::shared_memory_prefix(),
+    )?;
+    Ok(node)
 }
 
 /// Remove the resources of every dead node; returns how many were removed. A process is seen
@@ -429,7 +447,7 @@ pub fn remove_dead_nodes() -> usize {
     let mut removed = 0;
     // Failures here (no permission, another process cleaning) are not fatal: opening the
     // services afterwards reports what is really wrong.
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+    let _ = Node::<Ipc>::list(access::ipc_config(), |state| {
         if let NodeState::Dead(view) = state {
             if view.try_remove_stale_resources().is_ok() {
                 removed += 1;

@@ -305,17 +305,9 @@ impl Stack {
             .stderr(Stdio::from(err))
             .spawn()
             .unwrap_or_else(|error| panic!("{} does not start: {error}", proc.binary_name()));
-        // On the wall clock the simulator stands in for the robot's own real-time loop: give it
-        // SCHED_FIFO below bdg-rt's when permitted (root), so the test process or perception
-        // sharing its core cannot delay a state by two periods (a spurious stale fault). Without
-        // the permission it runs as a normal process, like bdg-rt.
-        if proc == Proc::Sim && !self.options.lock_step {
-            let param = libc::sched_param { sched_priority: 70 };
-            // SAFETY: sched_setscheduler(2) on the pid of a child we just started.
-            let _ = unsafe {
-                libc::sched_setscheduler(child.id() as libc::pid_t, libc::SCHED_FIFO, &param)
-            };
-        }
+        // On the wall clock bdg-sim takes SCHED_FIFO below bdg-rt's itself (its default, as in
+        // `bdg demo`), so the test process or perception sharing its core cannot delay a state
+        // by two periods (a spurious stale fault).
         managed.child = Some(child);
     }
 

@@ -102,6 +102,9 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     if let Some(core) = config.launch.sim_core {
         sim_args.extend(["--core".to_string(), core.to_string()]);
     }
+    if let Some(priority) = config.launch.sim_fifo_priority {
+        sim_args.extend(["--fifo-priority".to_string(), priority.to_string()]);
+    }
     if let Some(core) = config.launch.rt_core {
         rt_args.extend(["--core".to_string(), core.to_string()]);
     }

@@ -10,6 +10,11 @@
 //! on: frozen or missing state, non-finite values, force spikes, dead pads, stuck fingers, a
 //! slipping object (see `bdg_sim::fault`). In lock-step a period whose state is not published
 //! (a missing frame) is stepped without waiting for an answer: the executor runs no cycle then.
+//!
+//! On the wall clock it schedules itself like the robot's own real-time loop: SCHED_FIFO
+//! (`--fifo-priority`, default 70, below bdg-rt's 80) and locked memory when permitted, so a
+//! busy machine cannot delay a state past the executor's staleness limit. Its loop only ever
+//! blocks (absolute-deadline sleep, event waits), never polls.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,6 +24,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use iceoryx2::prelude::*;
 
+use bdg_model::sched::{RtReport, RtSetup};
 use bdg_model::signal::install_stop_handler;
 use bdg_model::timing::PeriodicTimer;
 use bdg_sim::{FaultInjector, SceneConfig, SimWorld, CONTROL_PERIOD_S};
@@ -47,6 +53,13 @@ struct Args {
     /// Pin the process to this CPU core (a warning, not an error, if that fails).
     #[arg(long, value_name = "N")]
     core: Option<usize>,
+    /// SCHED_FIFO priority on the wall clock, below bdg-rt's (80), so the simulated robot keeps
+    /// its period on a loaded machine as the real one does; 0 stays SCHED_OTHER. Needs root or
+    /// CAP_SYS_NICE (a warning otherwise). Memory is locked with it when permitted. Lock-step
+    /// runs SCHED_OTHER: it steps as fast as it can, and under SCHED_FIFO would starve its core.
+    #[arg(long, value_name = "P", default_value_t = DEFAULT_FIFO_PRIORITY,
+          value_parser = clap::value_parser!(i32).range(0..=99))]
+    fifo_priority: i32,
     /// Service prefix (else $BDG_SERVICE_PREFIX, else "bdg").
     #[arg(long, value_name = "P")]
     prefix: Option<String>,
@@ -67,6 +80,9 @@ struct Args {
           value_parser = clap::value_parser!(u32).range(1..=50))]
     camera_hz: u32,
 }
+
+/// bdg-sim's SCHED_FIFO priority unless told otherwise: below bdg-rt's 80, above perception.
+const DEFAULT_FIFO_PRIORITY: i32 = 70;
 
 /// The control rate (50 Hz): the camera's phase accumulator counts in these units.
 const CONTROL_RATE_HZ: u32 = (1.0 / CONTROL_PERIOD_S + 0.5) as u32;
@@ -487,13 +503,34 @@ fn run_real_time(
     }
 }
 
-fn pin_to_core(core: usize) {
-    let pinned = core_affinity::get_core_ids()
-        .and_then(|ids| ids.into_iter().find(|id| id.id == core))
-        .is_some_and(core_affinity::set_for_current);
-    if !pinned {
-        eprintln!("bdg-sim: warning: cannot pin to core {core}; running unpinned");
+/// The scheduling bdg-sim asks for: on the wall clock that of a real-time loop (SCHED_FIFO,
+/// locked memory, a pre-faulted stack); in lock-step only the pinning.
+fn rt_setup(args: &Args) -> RtSetup {
+    let real_time = !args.lock_step;
+    RtSetup {
+        core: args.core,
+        fifo_priority: (real_time && args.fifo_priority > 0).then_some(args.fifo_priority),
+        lock_memory: real_time,
+        prefault_stack_bytes: if real_time { 256 * 1024 } else { 0 },
     }
+}
+
+/// "core 0, SCHED_FIFO 70, memory locked", as bdg-rt prints it.
+fn describe(report: &RtReport) -> String {
+    format!(
+        "core {}, {}, memory {}",
+        report
+            .pinned_core
+            .map_or("unpinned".to_string(), |core| core.to_string()),
+        report
+            .fifo_priority
+            .map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}")),
+        if report.memory_locked {
+            "locked"
+        } else {
+            "not locked"
+        }
+    )
 }
 
 fn main() -> Result<()> {
@@ -520,9 +557,6 @@ fn main() -> Result<()> {
         None => ServiceNames::from_env(),
     }
     .context("invalid service prefix (letters, digits, '_', '-', '/'; at most 64)")?;
-    if let Some(core) = args.core {
-        pin_to_core(core);
-    }
     let stop = install_stop_handler().context("cannot install the SIGINT/SIGTERM handler")?;
     let mut world = SimWorld::new(scene).context("cannot build the simulated world")?;
     let ports = Ports::open(names, args.lock_step)?;
@@ -531,9 +565,14 @@ fn main() -> Result<()> {
     } else {
         Some(CameraPort::open(&ports.node, &ports.names, args.camera_hz)?)
     };
+    // After the world and the ports exist, so their memory is locked too.
+    let placement = rt_setup(&args).apply();
+    for warning in &placement.warnings {
+        eprintln!("bdg-sim: warning: {warning}");
+    }
     eprintln!(
         "bdg-sim: scene '{}', {}, physics {:.0} Hz × {} solver substeps, period {:.0} ms, \
-         camera {}, services under '{}'",
+         camera {}, services under '{}', {}",
         world.scene().name,
         if args.lock_step {
             format!("lock-step (timeout {} ms)", args.lock_step_timeout_ms)
@@ -549,6 +588,7 @@ fn main() -> Result<()> {
             "off".to_owned()
         },
         ports.names.prefix(),
+        describe(&placement),
     );
 
     let mut stats = Stats::default();
