@@ -11,7 +11,8 @@
 //!
 //! cyclictest measures the same quantity (`clock_nanosleep(TIMER_ABSTIME)` wake-up minus the
 //! deadline); it runs with `--laptop` so that, like `bdg-rt`, it does not pin
-//! `/dev/cpu_dma_latency` to 0.
+//! `/dev/cpu_dma_latency` to 0. The same collector thread runs during its rounds (on a service
+//! nobody publishes), so the bench does the same on the other core for both tools.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -270,21 +271,7 @@ fn run_bdg_rt(
         Some(settings.period_us),
     )?;
 
-    let (ready_tx, ready_rx) = mpsc::channel();
-    let stop = Arc::new(AtomicBool::new(false));
-    let collector = {
-        let stop = Arc::clone(&stop);
-        let names = names.clone();
-        std::thread::spawn(move || collect_statuses(&names, &stop, &ready_tx))
-    };
-    match ready_rx.recv() {
-        Ok(Ok(())) => {}
-        Ok(Err(error)) => {
-            let _ = collector.join();
-            return Err(error);
-        }
-        Err(_) => return Err(BenchError::Peer("the status collector died".to_string())),
-    }
+    let collector = Collector::start(&names)?;
 
     let tag = if loaded { "loaded" } else { "idle" };
     let (out_path, out_file) = log_file(
@@ -311,20 +298,14 @@ fn run_bdg_rt(
     let ok = match spawned {
         Ok(mut child) => wait_child(&mut child, run_limit(cycles, settings.period_us)),
         Err(error) => {
-            stop.store(true, Ordering::Relaxed);
-            let _ = collector.join();
+            let _ = collector.finish();
             return Err(BenchError::io(
                 format!("cannot start {}", binary.display()),
                 error,
             ));
         }
     };
-    // The last statuses are in the buffer already; one more drain takes them.
-    std::thread::sleep(Duration::from_millis(20));
-    stop.store(true, Ordering::Relaxed);
-    let statuses = collector
-        .join()
-        .map_err(|_| BenchError::Peer("the status collector panicked".to_string()))??;
+    let statuses = collector.finish()?;
     let stdout = read_log(&out_path);
     let stderr = read_log(&err_path);
     if !ok {
@@ -453,6 +434,44 @@ fn collect_statuses(
     }
 }
 
+/// The status collector of a bdg-rt run, started for a cyclictest run too (on a service no one
+/// publishes), so both tools are measured with the same bench activity on the other core.
+struct Collector {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<Result<Vec<StatusSample>, BenchError>>,
+}
+
+impl Collector {
+    /// Start collecting `names`' statuses; returns once the subscriber exists.
+    fn start(names: &ServiceNames) -> Result<Self, BenchError> {
+        let (ready_tx, ready_rx) = mpsc::channel();
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let stop = Arc::clone(&stop);
+            let names = names.clone();
+            std::thread::spawn(move || collect_statuses(&names, &stop, &ready_tx))
+        };
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(Collector { stop, thread }),
+            Ok(Err(error)) => {
+                let _ = thread.join();
+                Err(error)
+            }
+            Err(_) => Err(BenchError::Peer("the status collector died".to_string())),
+        }
+    }
+
+    /// Take the last statuses and stop.
+    fn finish(self) -> Result<Vec<StatusSample>, BenchError> {
+        // The last statuses are in the buffer already; one more drain takes them.
+        std::thread::sleep(Duration::from_millis(20));
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread
+            .join()
+            .map_err(|_| BenchError::Peer("the status collector panicked".to_string()))?
+    }
+}
+
 fn run_cyclictest(
     settings: &LatenessSettings,
     cycles: u64,
@@ -462,6 +481,10 @@ fn run_cyclictest(
         .cyclictest
         .clone()
         .ok_or_else(|| BenchError::Peer("no cyclictest".to_string()))?;
+    let prefix = unique_tag("ct");
+    let names = ServiceNames::new(&prefix)
+        .map_err(|error| BenchError::Peer(format!("bad service prefix {prefix}: {error:?}")))?;
+    let collector = Collector::start(&names)?;
     let tag = if loaded { "loaded" } else { "idle" };
     let (out_path, out_file) = log_file(
         &settings.work_dir,
@@ -498,6 +521,7 @@ fn run_cyclictest(
         .spawn()
         .map_err(|error| BenchError::io(format!("cannot start {}", binary.display()), error))?;
     let ok = wait_child(&mut child, run_limit(cycles, settings.period_us));
+    collector.finish()?;
     let output = read_log(&out_path);
     let samples_ns = parse_cyclictest_verbose(&output);
     if !ok || samples_ns.is_empty() {

@@ -9,12 +9,15 @@
 //! 2. [`lateness`]: wake-up lateness of the real `bdg-rt` loop beside `cyclictest`, idle and
 //!    with a hog on the other core;
 //! 3. [`cycle_cost`] and [`e2e`]: the executor's compute time per state, and state → command
-//!    through the real `bdg-rt` in lock-step.
+//!    through the real `bdg-rt` in lock-step;
+//! 4. [`demo_load`]: the real-time `bdg demo --scripted`, N runs on a machine loaded with busy
+//!    loops on every core and an fsync writer (success count, not latency).
 //!
 //! The other process of a measurement is the bench binary itself, re-executed with a hidden
 //! subcommand that calls [`peer::peer_main`].
 
 pub mod cycle_cost;
+pub mod demo_load;
 pub mod e2e;
 pub mod environment;
 mod error;
@@ -78,6 +81,10 @@ pub struct BenchConfig {
     pub launcher: PeerLauncher,
     /// The command line, for the report.
     pub command_line: String,
+    /// Runs of the real-time demo under load (0: skipped).
+    pub demo_runs: usize,
+    /// The stack configuration those runs use.
+    pub demo_config: PathBuf,
 }
 
 impl BenchConfig {
@@ -92,7 +99,7 @@ impl BenchConfig {
             out_dir,
             period_us: 1000,
             lateness_cycles: if quick { 300 } else { 10_000 },
-            lateness_rounds: if quick { 1 } else { 2 },
+            lateness_rounds: if quick { 1 } else { 4 },
             ipc_samples: if quick { 200 } else { 10_000 },
             ipc_warmup: if quick { 20 } else { 100 },
             small_interval_us: 500,
@@ -107,6 +114,20 @@ impl BenchConfig {
             cyclictest: lateness::find_program("cyclictest"),
             launcher,
             command_line: String::new(),
+            demo_runs: if quick { 0 } else { 20 },
+            demo_config: PathBuf::from("config/bdg.toml"),
+        }
+    }
+}
+
+impl BenchConfig {
+    /// Section 4's settings; its logs go to `raw`.
+    pub fn demo_settings(&self, raw: &std::path::Path) -> demo_load::DemoLoadSettings {
+        demo_load::DemoLoadSettings {
+            runs: self.demo_runs,
+            config: self.demo_config.clone(),
+            work_dir: raw.to_path_buf(),
+            run_timeout_s: 60,
         }
     }
 }
@@ -198,6 +219,13 @@ pub fn run(config: &BenchConfig) -> Result<Outputs, BenchError> {
         .map_err(|e| e.to_string())
     });
 
+    let demo_settings = config.demo_settings(&raw);
+    let demo_load = if demo_settings.runs > 0 {
+        demo_load::measure(&demo_settings, &config.launcher).map_err(|e| e.to_string())
+    } else {
+        Err("not run".to_string())
+    };
+
     let input = report::Input {
         config,
         environment: &environment,
@@ -205,6 +233,8 @@ pub fn run(config: &BenchConfig) -> Result<Outputs, BenchError> {
         lateness: &lateness,
         cycle_cost: &cycle_cost,
         e2e: e2e.as_ref(),
+        demo_load: &demo_load,
+        demo_settings: &demo_settings,
         steal_ms: steal.elapsed_ms(),
     };
     let figures = report::draw_figures(&input)?;

@@ -97,6 +97,8 @@ pub fn peer_main(words: &[String]) -> Result<(), BenchError> {
     match role.as_str() {
         "ipc-send" => crate::ipc::send(&args),
         "hog" => hog(&args),
+        "spin" => spin(&args),
+        "disk" => disk(&args),
         other => Err(BenchError::Peer(format!("unknown role {other:?}"))),
     }
 }
@@ -122,6 +124,83 @@ fn hog(args: &PeerArgs) -> Result<(), BenchError> {
         passes += 1;
     }
     println!("placement: {placement}; {passes} passes over {mib} MiB");
+    Ok(())
+}
+
+/// Whether the process that started this peer is still there (a peer must not outlive it).
+fn parent_alive(parent: libc::pid_t) -> bool {
+    // SAFETY: getppid has no preconditions.
+    unsafe { libc::getppid() == parent }
+}
+
+/// Keep one core busy with plain arithmetic (SCHED_OTHER: a CPU hog such as a compiler or
+/// `stress-ng --cpu`) until `seconds` pass or the parent goes away.
+fn spin(args: &PeerArgs) -> Result<(), BenchError> {
+    let placement = args.placement()?.apply_to_this_thread();
+    let seconds: u64 = args.get("seconds")?;
+    // SAFETY: getppid has no preconditions.
+    let parent = unsafe { libc::getppid() };
+    let deadline = Instant::now() + Duration::from_secs(seconds);
+    let mut x = 1u64;
+    let mut rounds = 0u64;
+    while Instant::now() < deadline && parent_alive(parent) {
+        for _ in 0..1_000_000 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
+        rounds += 1;
+    }
+    println!("placement: {placement}; {rounds} million rounds");
+    Ok(())
+}
+
+/// Write `chunk_kib` blocks to `file` and fsync each, wrapping at `mib` (like
+/// `dd oflag=sync` in a loop: the page cache and the block layer stay busy) until `seconds`
+/// pass or the parent goes away; the file is removed at the end.
+fn disk(args: &PeerArgs) -> Result<(), BenchError> {
+    use std::io::{Seek, SeekFrom, Write};
+    let placement = args.placement()?.apply_to_this_thread();
+    let path: PathBuf = args.get("file")?;
+    let mib: u64 = args.get("mib")?;
+    let chunk_kib: usize = args.get("chunk_kib")?;
+    let seconds: u64 = args.get("seconds")?;
+    let mut file = std::fs::File::create(&path)
+        .map_err(|error| BenchError::io(format!("cannot create {}", path.display()), error))?;
+    let chunk = vec![0x5au8; chunk_kib.max(4) << 10];
+    let wrap = (mib.max(1) << 20).max(chunk.len() as u64);
+    // SAFETY: getppid has no preconditions.
+    let parent = unsafe { libc::getppid() };
+    let deadline = Instant::now() + Duration::from_secs(seconds);
+    let mut written = 0u64;
+    let mut offset = 0u64;
+    let mut result = Ok(());
+    while Instant::now() < deadline && parent_alive(parent) {
+        let step = file
+            .write_all(&chunk)
+            .and_then(|()| file.sync_data())
+            .and_then(|()| {
+                offset += chunk.len() as u64;
+                if offset + chunk.len() as u64 > wrap {
+                    offset = 0;
+                    file.seek(SeekFrom::Start(0)).map(|_| ())
+                } else {
+                    Ok(())
+                }
+            });
+        if let Err(error) = step {
+            result = Err(BenchError::io(
+                format!("cannot write {}", path.display()),
+                error,
+            ));
+            break;
+        }
+        written += chunk.len() as u64;
+    }
+    let _ = std::fs::remove_file(&path);
+    result?;
+    println!(
+        "placement: {placement}; {} MiB written with an fsync every {chunk_kib} KiB",
+        written >> 20
+    );
     Ok(())
 }
 
@@ -174,17 +253,30 @@ pub struct Hog {
 }
 
 impl Hog {
-    /// Start a hog pinned to `core`, for at most `seconds`.
+    /// Start a memory hog pinned to `core`, for at most `seconds`.
     pub fn start(
         launcher: &PeerLauncher,
         core: Option<usize>,
         seconds: u64,
     ) -> Result<Self, BenchError> {
-        let mut args = vec![
-            "hog".to_string(),
-            "mib=64".to_string(),
-            format!("seconds={seconds}"),
-        ];
+        Self::start_role(
+            launcher,
+            &["hog".to_string(), "mib=64".to_string()],
+            core,
+            seconds,
+        )
+    }
+
+    /// Start the peer `role` (its role word and key=value arguments) at SCHED_OTHER, pinned
+    /// to `core`, for at most `seconds`.
+    pub fn start_role(
+        launcher: &PeerLauncher,
+        role: &[String],
+        core: Option<usize>,
+        seconds: u64,
+    ) -> Result<Self, BenchError> {
+        let mut args = role.to_vec();
+        args.push(format!("seconds={seconds}"));
         args.extend(
             Placement {
                 core,
@@ -196,6 +288,13 @@ impl Hog {
         // Let it allocate and reach its steady state before measuring.
         std::thread::sleep(Duration::from_millis(200));
         Ok(Hog { child: Some(child) })
+    }
+
+    /// Whether it is still running (a hog that died would leave the machine unloaded).
+    pub fn is_running(&mut self) -> bool {
+        self.child
+            .as_mut()
+            .is_some_and(|child| matches!(child.try_wait(), Ok(None)))
     }
 }
 

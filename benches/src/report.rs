@@ -4,6 +4,7 @@ use std::fmt::Write;
 use std::path::PathBuf;
 
 use crate::cycle_cost::CycleCost;
+use crate::demo_load::{self, DemoLoad, DemoLoadSettings};
 use crate::e2e::E2e;
 use crate::environment::Environment;
 use crate::ipc::{IpcResult, Payload, Transport, Variant, WakeMode};
@@ -26,17 +27,22 @@ pub struct Input<'a> {
     pub cycle_cost: &'a Result<CycleCost, String>,
     /// Section 3, through bdg-rt (None: bdg-rt not built).
     pub e2e: Option<&'a Result<E2e, String>>,
+    /// Section 4.
+    pub demo_load: &'a Result<DemoLoad, String>,
+    /// Section 4's settings.
+    pub demo_settings: &'a DemoLoadSettings,
     /// Hypervisor steal time during the whole run, ms.
     pub steal_ms: Option<u64>,
 }
 
 /// Section headings, in order (the quick test checks each is present).
-pub const SECTIONS: [&str; 6] = [
+pub const SECTIONS: [&str; 7] = [
     "## Environment",
     "## 1. IPC one-way latency",
     "## 2. Executor loop lateness",
     "## 3. Cycle cost",
     "### 3b. End-to-end: JointState in, JointCommand out",
+    "## 4. Real-time demo under load",
     "## Reproduce",
 ];
 
@@ -57,6 +63,9 @@ impl Input<'_> {
         }
         if let Some(Err(error)) = self.e2e {
             failures.push(format!("end-to-end: {error}"));
+        }
+        if let Some(failure) = demo_load::failure(self.demo_load, self.demo_settings) {
+            failures.push(format!("demo under load: {failure}"));
         }
         failures
     }
@@ -215,6 +224,11 @@ pub fn render(input: &Input) -> String {
     render_ipc(input, &mut md);
     render_lateness(input, &mut md);
     render_cycle_cost(input, &mut md);
+    md.push_str(&demo_load::markdown(
+        input.demo_load,
+        input.demo_settings,
+        SECTIONS[5],
+    ));
     render_reproduce(input, &mut md);
     md
 }
@@ -510,13 +524,14 @@ fn render_cycle_cost(input: &Input, md: &mut String) {
 }
 
 fn render_reproduce(input: &Input, md: &mut String) {
-    let _ = writeln!(md, "{}\n", SECTIONS[5]);
+    let _ = writeln!(md, "{}\n", SECTIONS[6]);
     let _ = writeln!(
         md,
         "```sh\ncargo build --release --workspace\n\
          sudo apt-get install -y rt-tests   # optional: the cyclictest column\n\
          sudo target/release/bdg bench --out target/bench-report   # root: SCHED_FIFO, mlockall\n\
          target/release/bdg bench --quick --out /tmp/bench-quick    # seconds, numbers not meaningful\n\
+         sudo target/release/bdg bench --quick --demo-runs 20       # section 4 at length (≈ 5 min)\n\
          cargo bench -p bdg_benches --bench executor                # criterion, per-state step cost\n```\n"
     );
     let _ = writeln!(

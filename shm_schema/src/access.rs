@@ -9,8 +9,10 @@
 //! into it (a bad version number there stops every node from starting). So the stack:
 //!
 //! 1. keeps every file under a directory of its own, [`ipc_root_dir`]
-//!    (`/tmp/bdg-iceoryx2-<euid>/`), created 0700 and refused when it is a symbolic link or
-//!    belongs to another user (a group or world bit on it is taken off);
+//!    (`/dev/shm/bdg-iceoryx2-<euid>/`), created 0700 and refused when it is a symbolic link or
+//!    belongs to another user (a group or world bit on it is taken off). On tmpfs, not in /tmp
+//!    (iceoryx2's default, often on disk): iceoryx2 fsyncs every record it writes (node
+//!    details, service configs, tags), and on tmpfs an fsync never waits for a busy disk;
 //! 2. names every segment with a prefix of its own, [`shared_memory_prefix`] (`bdg<euid>_`), so
 //!    its management segment is not the one that other iceoryx2 programs and other users share;
 //! 3. after creating a node, takes group and world access off every `/dev/shm` entry with that
@@ -97,7 +99,7 @@ fn os_error(path: &Path, call: &'static str, error: &std::io::Error) -> AccessEr
 /// The directory holding every iceoryx2 file of the stack (node and service records, locks).
 pub fn ipc_root_dir() -> &'static Path {
     static ROOT: OnceLock<PathBuf> = OnceLock::new();
-    ROOT.get_or_init(|| PathBuf::from(format!("/tmp/bdg-iceoryx2-{}/", own_uid())))
+    ROOT.get_or_init(|| PathBuf::from(format!("{SHM_DIR}/bdg-iceoryx2-{}/", own_uid())))
 }
 
 /// The prefix of every shared-memory segment name of the stack (`/dev/shm/<prefix>...`).
@@ -146,7 +148,8 @@ pub fn prepare_private_dir(dir: &Path) -> Result<(), AccessError> {
             own_uid: own,
         });
     }
-    // Ours, and its parent (/tmp) is sticky: nobody else can swap it between lstat and chmod.
+    // Ours, and its parent (/dev/shm) is sticky: nobody else can swap it between lstat and
+    // chmod.
     if meta.mode() & FOREIGN_BITS != 0 {
         std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
             .map_err(|error| os_error(dir, "chmod", &error))?;

@@ -96,6 +96,23 @@ impl RtSetup {
             }
         }
 
+        if self.fifo_priority.is_some() {
+            // SCHED_FIFO sleeps get no timer slack; a SCHED_OTHER thread gets 50 µs by default,
+            // which an absolute-deadline wake-up then adds to its lateness. Ask for the least
+            // (1 ns; 0 would mean "the default") so the loop wakes on time even where
+            // SCHED_FIFO was refused. Permitted to every process.
+            // SAFETY: prctl with PR_SET_TIMERSLACK takes one integer argument.
+            let rc = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+            if rc == 0 {
+                report.timer_slack_ns = Some(current_timer_slack_ns());
+            } else {
+                let err = std::io::Error::last_os_error();
+                report.warnings.push(format!(
+                    "timer slack not reduced ({err}); wake-ups may be up to 50 µs late"
+                ));
+            }
+        }
+
         if self.lock_memory {
             // SAFETY: mlockall takes only flags.
             let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
@@ -128,6 +145,9 @@ pub struct RtReport {
     pub memory_locked: bool,
     /// Stack bytes touched.
     pub prefaulted_stack_bytes: usize,
+    /// The thread's timer slack after the setup, ns (None: not asked for, no SCHED_FIFO
+    /// priority requested).
+    pub timer_slack_ns: Option<u64>,
     /// Steps that could not be applied, for people (printed before the loop starts).
     pub warnings: Vec<String>,
 }
@@ -167,6 +187,13 @@ impl Default for RtStatusFields {
     }
 }
 
+/// The calling thread's timer slack, ns (`prctl(PR_GET_TIMERSLACK)`).
+pub fn current_timer_slack_ns() -> u64 {
+    // SAFETY: PR_GET_TIMERSLACK takes no argument and returns the slack.
+    let slack = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };
+    u64::try_from(slack).unwrap_or(0)
+}
+
 /// Touch `bytes` of stack below the caller, page by page, so the pages are mapped (and locked,
 /// after mlockall) before the loop needs them.
 pub fn prefault_stack(bytes: usize) {
@@ -183,4 +210,36 @@ pub fn prefault_stack(bytes: usize) {
         std::hint::black_box(&page);
     }
     touch(bytes);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_loop_asking_for_real_time_gets_the_least_timer_slack_even_as_sched_other() {
+        // On its own thread: the slack and the policy are per thread.
+        let (before, report, after) = std::thread::spawn(|| {
+            let before = current_timer_slack_ns();
+            // An impossible priority: the policy stays SCHED_OTHER, where slack applies.
+            let report = RtSetup {
+                core: None,
+                fifo_priority: Some(1_000),
+                lock_memory: false,
+                prefault_stack_bytes: 0,
+            }
+            .apply();
+            (before, report, current_timer_slack_ns())
+        })
+        .join()
+        .expect("thread");
+        assert_eq!(report.fifo_priority, None, "{report:?}");
+        assert!(
+            before > 1,
+            "a new thread has the default slack ({before} ns)"
+        );
+        assert_eq!(after, 1, "{report:?}");
+        assert_eq!(report.timer_slack_ns, Some(1));
+        assert_eq!(RtSetup::NONE.apply().timer_slack_ns, None);
+    }
 }

@@ -547,11 +547,12 @@ impl fmt::Display for RunSummary {
         let t = &self.timing;
         write!(
             f,
-            "{} cycles, {} deadline misses, worst lateness {:.3} ms (p99 {:.3} ms), \
+            "{} cycles, {} deadline misses, worst lateness {:.3} ms (p50 {:.3} ms, p99 {:.3} ms), \
              worst compute {:.3} ms, {} commands, {} state changes, final state {}",
             c.cycles,
             t.deadline_misses,
             ms(t.worst_lateness_ns),
+            ms(t.p50_lateness_ns),
             ms(t.p99_lateness_ns),
             ms(t.worst_compute_ns),
             c.commands_published,

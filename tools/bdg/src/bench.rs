@@ -25,6 +25,10 @@ pub struct BenchArgs {
     /// Lateness cycles per tool and load condition (default 10000; quick 300).
     #[arg(long, value_name = "N")]
     pub cycles: Option<u64>,
+    /// Alternating bdg-rt / cyclictest rounds the lateness cycles are split over (default 4;
+    /// quick 1): more rounds spread a slow stretch of the machine over both tools.
+    #[arg(long, value_name = "N")]
+    pub lateness_rounds: Option<usize>,
     /// Measured messages per IPC variant (default 10000; quick 200).
     #[arg(long, value_name = "N")]
     pub samples: Option<usize>,
@@ -43,6 +47,10 @@ pub struct BenchArgs {
     /// Leave out the cyclictest column even when it is installed.
     #[arg(long)]
     pub no_cyclictest: bool,
+    /// Runs of the real-time `bdg demo --scripted` under CPU and disk load (default 20; quick
+    /// 0). Uses config/bdg.toml: run from the repository root.
+    #[arg(long, value_name = "N")]
+    pub demo_runs: Option<usize>,
 }
 
 /// Options of the hidden `bdg bench-peer`: a role and its key=value arguments.
@@ -69,6 +77,9 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
     if let Some(cycles) = args.cycles {
         config.lateness_cycles = cycles.max(1);
     }
+    if let Some(rounds) = args.lateness_rounds {
+        config.lateness_rounds = rounds.max(1);
+    }
     if let Some(samples) = args.samples {
         config.ipc_samples = samples.max(1);
     }
@@ -86,6 +97,9 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
         "--priority must be 1..=99"
     );
     config.fifo_priority = args.priority;
+    if let Some(runs) = args.demo_runs {
+        config.demo_runs = runs;
+    }
     if args.no_cyclictest {
         config.cyclictest = None;
     }

@@ -299,6 +299,9 @@ struct Stats {
     lock_step_timeouts: u64,
     answers_without_command: u64,
     missed_deadlines: u64,
+    /// Latest wake-up past its deadline on the wall clock, and the period it began.
+    wake_worst_ns: i64,
+    wake_worst_period: u64,
     step_total: Duration,
     step_worst: Duration,
     camera_frames: u64,
@@ -484,6 +487,10 @@ fn run_real_time(
         }
         let wake = timer.wait_next();
         stats.missed_deadlines += wake.missed_periods;
+        if wake.lateness_ns > stats.wake_worst_ns {
+            stats.wake_worst_ns = wake.lateness_ns;
+            stats.wake_worst_period = seq + 1;
+        }
         ports.take_faults(faults, seq + 1)?;
         faults.begin_period(world);
         take_newest_command(ports, world, &mut command, stats)?;
@@ -623,7 +630,8 @@ fn main() -> Result<()> {
     eprintln!(
         "bdg-sim: {} periods ({:.2} s simulated) in {:.2} s; physics {:.2} ms mean, {:.2} ms worst \
          per period; {} commands applied, {} rejected; {} lock-step timeouts, {} answers without \
-         a command; {} missed deadlines; {} faults injected, {} refused",
+         a command; {} missed deadlines (worst wake-up {:.2} ms late, period {}); {} faults \
+         injected, {} refused",
         stats.periods,
         world.sim_time_s(),
         started.elapsed().as_secs_f64(),
@@ -634,6 +642,8 @@ fn main() -> Result<()> {
         stats.lock_step_timeouts,
         stats.answers_without_command,
         stats.missed_deadlines,
+        stats.wake_worst_ns as f64 / 1e6,
+        stats.wake_worst_period,
         faults.injected(),
         faults.rejected(),
     );
