@@ -153,6 +153,23 @@ pub struct RtReport {
 }
 
 impl RtReport {
+    /// "core 1, SCHED_FIFO 80, memory locked": what each real-time process prints at start-up
+    /// (the bench reads it back).
+    pub fn placement(&self) -> String {
+        format!(
+            "core {}, {}, memory {}",
+            self.pinned_core
+                .map_or("unpinned".to_string(), |core| core.to_string()),
+            self.fifo_priority
+                .map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}")),
+            if self.memory_locked {
+                "locked"
+            } else {
+                "not locked"
+            }
+        )
+    }
+
     /// The scheduling fields of [`shm_schema::ExecutorStatus`], as plain numbers the loop copies.
     pub fn status_fields(&self) -> RtStatusFields {
         RtStatusFields {
@@ -241,5 +258,9 @@ mod tests {
         assert_eq!(after, 1, "{report:?}");
         assert_eq!(report.timer_slack_ns, Some(1));
         assert_eq!(RtSetup::NONE.apply().timer_slack_ns, None);
+        assert_eq!(
+            report.placement(),
+            "core unpinned, SCHED_OTHER, memory not locked"
+        );
     }
 }

@@ -96,24 +96,14 @@ fn main() -> Result<()> {
         eprintln!("bdg-rt: warning: {warning}");
     }
     eprintln!(
-        "bdg-rt: services under '{}', {}, core {}, {}, memory {}",
+        "bdg-rt: services under '{}', {}, {}",
         names.prefix(),
         if args.lock_step {
             "lock-step".to_string()
         } else {
             format!("wall clock {:.1} ms", config.executor.period_s * 1e3)
         },
-        report
-            .pinned_core
-            .map_or("unpinned".to_string(), |core| core.to_string()),
-        report
-            .fifo_priority
-            .map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}")),
-        if report.memory_locked {
-            "locked"
-        } else {
-            "not locked"
-        },
+        report.placement(),
     );
 
     let mut runner = CycleRunner::new(ports, executor, report.status_fields());

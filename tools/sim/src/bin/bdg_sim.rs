@@ -24,7 +24,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use iceoryx2::prelude::*;
 
-use bdg_model::sched::{RtReport, RtSetup};
+use bdg_model::sched::RtSetup;
 use bdg_model::signal::install_stop_handler;
 use bdg_model::timing::PeriodicTimer;
 use bdg_sim::{FaultInjector, SceneConfig, SimWorld, CONTROL_PERIOD_S};
@@ -522,24 +522,6 @@ fn rt_setup(args: &Args) -> RtSetup {
     }
 }
 
-/// "core 0, SCHED_FIFO 70, memory locked", as bdg-rt prints it.
-fn describe(report: &RtReport) -> String {
-    format!(
-        "core {}, {}, memory {}",
-        report
-            .pinned_core
-            .map_or("unpinned".to_string(), |core| core.to_string()),
-        report
-            .fifo_priority
-            .map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}")),
-        if report.memory_locked {
-            "locked"
-        } else {
-            "not locked"
-        }
-    )
-}
-
 fn main() -> Result<()> {
     let args = Args::parse();
     tracing_subscriber::fmt()
@@ -573,8 +555,8 @@ fn main() -> Result<()> {
         Some(CameraPort::open(&ports.node, &ports.names, args.camera_hz)?)
     };
     // After the world and the ports exist, so their memory is locked too.
-    let placement = rt_setup(&args).apply();
-    for warning in &placement.warnings {
+    let rt_report = rt_setup(&args).apply();
+    for warning in &rt_report.warnings {
         eprintln!("bdg-sim: warning: {warning}");
     }
     eprintln!(
@@ -595,7 +577,7 @@ fn main() -> Result<()> {
             "off".to_owned()
         },
         ports.names.prefix(),
-        describe(&placement),
+        rt_report.placement(),
     );
 
     let mut stats = Stats::default();
