@@ -10,6 +10,11 @@
 //! on: frozen or missing state, non-finite values, force spikes, dead pads, stuck fingers, a
 //! slipping object (see `bdg_sim::fault`). In lock-step a period whose state is not published
 //! (a missing frame) is stepped without waiting for an answer: the executor runs no cycle then.
+//!
+//! On the wall clock it schedules itself like the robot's own real-time loop: SCHED_FIFO
+//! (`--fifo-priority`, default 70, below bdg-rt's 80) and locked memory when permitted, so a
+//! busy machine cannot delay a state past the executor's staleness limit. Its loop only ever
+//! blocks (absolute-deadline sleep, event waits), never polls.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,6 +24,7 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 use iceoryx2::prelude::*;
 
+use bdg_model::sched::RtSetup;
 use bdg_model::signal::install_stop_handler;
 use bdg_model::timing::PeriodicTimer;
 use bdg_sim::{FaultInjector, SceneConfig, SimWorld, CONTROL_PERIOD_S};
@@ -47,6 +53,13 @@ struct Args {
     /// Pin the process to this CPU core (a warning, not an error, if that fails).
     #[arg(long, value_name = "N")]
     core: Option<usize>,
+    /// SCHED_FIFO priority on the wall clock, below bdg-rt's (80), so the simulated robot keeps
+    /// its period on a loaded machine as the real one does; 0 stays SCHED_OTHER. Needs root or
+    /// CAP_SYS_NICE (a warning otherwise). Memory is locked with it when permitted. Lock-step
+    /// runs SCHED_OTHER: it steps as fast as it can, and under SCHED_FIFO would starve its core.
+    #[arg(long, value_name = "P", default_value_t = DEFAULT_FIFO_PRIORITY,
+          value_parser = clap::value_parser!(i32).range(0..=99))]
+    fifo_priority: i32,
     /// Service prefix (else $BDG_SERVICE_PREFIX, else "bdg").
     #[arg(long, value_name = "P")]
     prefix: Option<String>,
@@ -67,6 +80,9 @@ struct Args {
           value_parser = clap::value_parser!(u32).range(1..=50))]
     camera_hz: u32,
 }
+
+/// bdg-sim's SCHED_FIFO priority unless told otherwise: below bdg-rt's 80, above perception.
+const DEFAULT_FIFO_PRIORITY: i32 = 70;
 
 /// The control rate (50 Hz): the camera's phase accumulator counts in these units.
 const CONTROL_RATE_HZ: u32 = (1.0 / CONTROL_PERIOD_S + 0.5) as u32;
@@ -283,6 +299,9 @@ struct Stats {
     lock_step_timeouts: u64,
     answers_without_command: u64,
     missed_deadlines: u64,
+    /// Latest wake-up past its deadline on the wall clock, and the period it began.
+    wake_worst_ns: i64,
+    wake_worst_period: u64,
     step_total: Duration,
     step_worst: Duration,
     camera_frames: u64,
@@ -468,6 +487,10 @@ fn run_real_time(
         }
         let wake = timer.wait_next();
         stats.missed_deadlines += wake.missed_periods;
+        if wake.lateness_ns > stats.wake_worst_ns {
+            stats.wake_worst_ns = wake.lateness_ns;
+            stats.wake_worst_period = seq + 1;
+        }
         ports.take_faults(faults, seq + 1)?;
         faults.begin_period(world);
         take_newest_command(ports, world, &mut command, stats)?;
@@ -487,12 +510,15 @@ fn run_real_time(
     }
 }
 
-fn pin_to_core(core: usize) {
-    let pinned = core_affinity::get_core_ids()
-        .and_then(|ids| ids.into_iter().find(|id| id.id == core))
-        .is_some_and(core_affinity::set_for_current);
-    if !pinned {
-        eprintln!("bdg-sim: warning: cannot pin to core {core}; running unpinned");
+/// The scheduling bdg-sim asks for: on the wall clock that of a real-time loop (SCHED_FIFO,
+/// locked memory, a pre-faulted stack); in lock-step only the pinning.
+fn rt_setup(args: &Args) -> RtSetup {
+    let real_time = !args.lock_step;
+    RtSetup {
+        core: args.core,
+        fifo_priority: (real_time && args.fifo_priority > 0).then_some(args.fifo_priority),
+        lock_memory: real_time,
+        prefault_stack_bytes: if real_time { 256 * 1024 } else { 0 },
     }
 }
 
@@ -520,9 +546,6 @@ fn main() -> Result<()> {
         None => ServiceNames::from_env(),
     }
     .context("invalid service prefix (letters, digits, '_', '-', '/'; at most 64)")?;
-    if let Some(core) = args.core {
-        pin_to_core(core);
-    }
     let stop = install_stop_handler().context("cannot install the SIGINT/SIGTERM handler")?;
     let mut world = SimWorld::new(scene).context("cannot build the simulated world")?;
     let ports = Ports::open(names, args.lock_step)?;
@@ -531,9 +554,14 @@ fn main() -> Result<()> {
     } else {
         Some(CameraPort::open(&ports.node, &ports.names, args.camera_hz)?)
     };
+    // After the world and the ports exist, so their memory is locked too.
+    let rt_report = rt_setup(&args).apply();
+    for warning in &rt_report.warnings {
+        eprintln!("bdg-sim: warning: {warning}");
+    }
     eprintln!(
         "bdg-sim: scene '{}', {}, physics {:.0} Hz × {} solver substeps, period {:.0} ms, \
-         camera {}, services under '{}'",
+         camera {}, services under '{}', {}",
         world.scene().name,
         if args.lock_step {
             format!("lock-step (timeout {} ms)", args.lock_step_timeout_ms)
@@ -549,6 +577,7 @@ fn main() -> Result<()> {
             "off".to_owned()
         },
         ports.names.prefix(),
+        rt_report.placement(),
     );
 
     let mut stats = Stats::default();
@@ -583,7 +612,8 @@ fn main() -> Result<()> {
     eprintln!(
         "bdg-sim: {} periods ({:.2} s simulated) in {:.2} s; physics {:.2} ms mean, {:.2} ms worst \
          per period; {} commands applied, {} rejected; {} lock-step timeouts, {} answers without \
-         a command; {} missed deadlines; {} faults injected, {} refused",
+         a command; {} missed deadlines (worst wake-up {:.2} ms late, period {}); {} faults \
+         injected, {} refused",
         stats.periods,
         world.sim_time_s(),
         started.elapsed().as_secs_f64(),
@@ -594,6 +624,8 @@ fn main() -> Result<()> {
         stats.lock_step_timeouts,
         stats.answers_without_command,
         stats.missed_deadlines,
+        stats.wake_worst_ns as f64 / 1e6,
+        stats.wake_worst_period,
         faults.injected(),
         faults.rejected(),
     );
