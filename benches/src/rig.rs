@@ -7,7 +7,7 @@
 //! squeeze ends); a finger past 0.6 rad feels a force growing with the overshoot (so the
 //! finger close ends on contact).
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation};
 use nalgebra::Vector3;
@@ -80,17 +80,19 @@ impl FakeRobot {
 }
 
 /// The 40 cm wide box of the integration tests, in front of the torso.
-pub fn hug_target() -> HugTarget {
-    HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: WALL_HALF_WIDTH_M,
-        half_height_m: 0.125,
-    }
+pub fn hug_target() -> Result<ObjectGeometry, BenchError> {
+    ObjectGeometry::upright_box(
+        Vector3::new(0.45, 0.0, 0.125),
+        [0.30, 2.0 * WALL_HALF_WIDTH_M, 0.25],
+        0.0,
+    )
+    .map_err(|error| BenchError::Model(error.to_string()))
 }
 
 /// The analytic two-palm grasp of [`hug_target`].
 pub fn goal(model: &RobotModel) -> Result<[f64; DOF], BenchError> {
-    analytic_grasp(model, &hug_target(), &HugShape::default())
+    analytic_grasp(model, &hug_target()?, &GraspRules::default())
+        .map(|grasp| grasp.joints_rad)
         .map_err(|error| BenchError::Model(error.to_string()))
 }
 

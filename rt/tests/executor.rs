@@ -3,7 +3,7 @@
 
 mod common;
 
-use bdg_model::grasp::{palm_on_face, HugShape};
+use bdg_model::grasp::{palm_poses, GraspRules};
 use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::{CommandOut, Executor, ExecutorConfig, Observation, StageSwitches};
 use common::{goal, grasp_set, hug_target, FakeRobot};
@@ -390,7 +390,7 @@ fn palm_on_face_poses_are_what_the_goal_reaches() {
     let goal = goal();
     for side in Side::BOTH {
         let reached = model.arm(side).palm_pose(&arm_q(side, &goal));
-        let wanted = palm_on_face(side, &hug_target(), &HugShape::default());
+        let wanted = palm_poses(&hug_target(), &GraspRules::default())[side.index()];
         assert!((reached.translation.vector - wanted.translation.vector).norm() < 1e-3);
     }
 }

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::sched::RtStatusFields;
 use bdg_model::RobotModel;
 use bdg_rt::driver::{
@@ -136,12 +136,12 @@ fn unique_names(test: &str) -> ServiceNames {
 
 fn hug_goal(model: &RobotModel) -> GraspSet {
     // The same box as rt/tests/executor.rs.
-    let target = HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: 0.2,
-        half_height_m: 0.125,
-    };
-    let goal = analytic_grasp(model, &target, &HugShape::default()).expect("the hug is reachable");
+    let target =
+        ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.125), [0.30, 0.40, 0.25], 0.0)
+            .expect("the default box");
+    let goal = analytic_grasp(model, &target, &GraspRules::default())
+        .expect("the hug is reachable")
+        .joints_rad;
     let mut set = GraspSet::zeroed();
     set.count = 1;
     set.candidates[0].joints_rad = goal;

@@ -617,6 +617,12 @@ pub struct ObjectTruth {
     pub object_kind: u32,
     /// Keeps the layout explicit; always 0.
     pub reserved: u32,
+    /// Outer radius at the top (a vessel's rim) of a round object — ball, barrel, bucket,
+    /// basin — m; 0 for a box. With the bottom radius it gives a flared wall's width at any
+    /// height, which a bounding box does not.
+    pub object_top_radius_m: f64,
+    /// Outer radius at the bottom of a round object, m (a ball's radius again); 0 for a box.
+    pub object_bottom_radius_m: f64,
 }
 
 /// Commands from an operator (or the launcher) to the executor.

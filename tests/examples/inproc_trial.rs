@@ -1,28 +1,105 @@
-//! One scripted grasp trial with the executor and the simulator in one process, printing the
-//! palms and forces each cycle: a tool for tuning, not part of the stack.
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+//! One scripted grasp trial with the executor and the simulator in one process, lock-step: a
+//! tool for tuning the analytic grasp, not part of the stack.
+//!
+//! ```sh
+//! cargo run --release -p bdg_tests --example inproc_trial -- [--scene FILE.toml]
+//!     [--cloud] [--no-refine] [--quiet] [--set RULE=VALUE]...
+//! ```
+//!
+//! `--cloud` takes the geometry from the head camera's cloud (`bdg_perception::perceive` on
+//! one rendered frame) instead of the simulator's truth; `--set` overrides a field of
+//! `GraspRules` (`clearance_m`, `fingers_down_rad.N`, `palm_below_top_m.N` of tilt N,
+//! `ball_fingers_down_rad`, `ball_preshape_rad.N`). Judged by the simulator's truth as the demo
+//! is: lifted ≥ 5 cm and held there 2 s. Prints the palms and forces every 10 cycles unless
+//! `--quiet`, and one result line.
+use anyhow::{bail, Context};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel};
+use bdg_perception::{perceive, PerceptionConfig};
 use bdg_rt::executor::{Executor, ExecutorConfig, Observation};
 use bdg_sim::{SceneConfig, SimWorld, CONTROL_PERIOD_S};
-use nalgebra::Vector3;
 use shm_schema::*;
+
+fn set_rule(rules: &mut GraspRules, assignment: &str) -> anyhow::Result<()> {
+    let (name, value) = assignment
+        .split_once('=')
+        .context("--set wants RULE=VALUE")?;
+    let value: f64 = value.parse().context("--set value")?;
+    match name {
+        "clearance_m" => rules.clearance_m = value,
+        "approach_margin_m" => rules.approach_margin_m = value,
+        "ball_fingers_down_rad" => rules.ball_fingers_down_rad = value,
+        other => {
+            let indexed =
+                |prefix: &str| -> Option<usize> { other.strip_prefix(prefix)?.parse().ok() };
+            if let Some(index) = indexed("ball_preshape_rad.") {
+                *rules
+                    .ball_preshape_rad
+                    .get_mut(index)
+                    .context("preshape index 0..6")? = value;
+            } else if let Some(index) = indexed("fingers_down_rad.") {
+                rules
+                    .tilts
+                    .get_mut(index)
+                    .context("tilt index 0..4")?
+                    .fingers_down_rad = value;
+            } else if let Some(index) = indexed("palm_below_top_m.") {
+                rules
+                    .tilts
+                    .get_mut(index)
+                    .context("tilt index 0..4")?
+                    .palm_below_top_m = value;
+            } else {
+                bail!("unknown rule {other}");
+            }
+        }
+    }
+    Ok(())
+}
+
+fn geometry_from_camera(world: &mut SimWorld) -> anyhow::Result<ObjectGeometry> {
+    let mut frame = Box::new(core::mem::MaybeUninit::<RgbdFrame>::uninit());
+    let frame = RgbdFrame::zero_in_place(&mut frame);
+    world.render_camera(frame);
+    frame.header.seq = 1;
+    let perceived = perceive(frame, &PerceptionConfig::default())?;
+    Ok(ObjectGeometry::from_cloud(&perceived.points_in_torso)?)
+}
 
 fn main() -> anyhow::Result<()> {
     let model = RobotModel::own()?;
     let mut config = ExecutorConfig::default();
-    let args: Vec<String> = std::env::args().collect();
-    if args.iter().any(|a| a == "--no-refine") {
-        config.stages.squeeze = false;
-        config.stages.finger_close = false;
+    let mut rules = GraspRules::default();
+    let mut scene = SceneConfig::default();
+    let (mut quiet, mut from_cloud) = (false, false);
+    let mut args = std::env::args().skip(1);
+    while let Some(arg) = args.next() {
+        match arg.as_str() {
+            "--no-refine" => {
+                config.stages.squeeze = false;
+                config.stages.finger_close = false;
+            }
+            "--quiet" => quiet = true,
+            "--cloud" => from_cloud = true,
+            "--scene" => {
+                let path = args.next().context("--scene FILE")?;
+                scene = SceneConfig::from_toml_file(std::path::Path::new(&path))?;
+            }
+            "--set" => set_rule(&mut rules, &args.next().context("--set RULE=VALUE")?)?,
+            other => bail!("unknown argument {other}"),
+        }
     }
+    let name = scene.name.clone();
     let mut executor = Executor::new(&model, config)?;
-    let mut world = SimWorld::new(SceneConfig::default())?;
+    let mut world = SimWorld::new(scene)?;
     let mut state = JointState::zeroed();
     let mut sense = HandSense::zeroed();
     let mut truth = ObjectTruth::zeroed();
     let mut command = JointCommand::zeroed();
     let mut last_state = ExecutorState::Idle;
-    for cycle in 1..=900u64 {
+    let (mut max_lift_m, mut lifted_since_s, mut hold_s) = (0.0f64, None::<f64>, 0.0f64);
+    let mut done_at_s = None::<f64>;
+    for cycle in 1..=2000u64 {
         world.fill_joint_state(&mut state);
         world.fill_hand_sense(&mut sense);
         world.fill_object_truth(&mut truth);
@@ -30,15 +107,25 @@ fn main() -> anyhow::Result<()> {
         sense.header.seq = cycle;
         let mut set = GraspSet::zeroed();
         let grasp = if cycle == 3 {
-            let [x, y, z] = truth.object_in_torso.translation_m;
-            let target = HugTarget {
-                centroid_in_torso: Vector3::new(x, y, z),
-                half_width_m: truth.object_extent_m[1] / 2.0,
-                half_height_m: truth.object_extent_m[2] / 2.0,
+            let geometry = if from_cloud {
+                geometry_from_camera(&mut world)?
+            } else {
+                ObjectGeometry::from_object_truth(&truth)?
             };
+            println!("geometry: {geometry:?}");
             set.header.seq = 1;
             set.count = 1;
-            set.candidates[0].joints_rad = analytic_grasp(&model, &target, &HugShape::default())?;
+            let grasp = analytic_grasp(&model, &geometry, &rules)?;
+            println!(
+                "grasp: across axis {}, fingers down {:.0}° {:.0}°",
+                grasp.across_axis,
+                grasp.tilts[0].fingers_down_rad.to_degrees(),
+                grasp.tilts[1].fingers_down_rad.to_degrees()
+            );
+            if std::env::var_os("INPROC_PRINT_GOAL").is_some() {
+                println!("goal: {:.2?}", &grasp.joints_rad[..14]);
+            }
+            set.candidates[0].joints_rad = grasp.joints_rad;
             set.candidates[0].flags = grasp_flags::VALID;
             Some(&set)
         } else {
@@ -50,55 +137,73 @@ fn main() -> anyhow::Result<()> {
             grasp_set: grasp,
             operator: None,
         });
-        if out.state != last_state || cycle % 10 == 0 {
-            let measured: Vec<f64> = Side::BOTH
-                .iter()
-                .map(|s| {
-                    model
-                        .arm(*s)
-                        .palm_pose(&arm_q(*s, &state.position_rad))
-                        .translation
-                        .vector
-                        .y
-                })
-                .collect();
-            let commanded: Vec<f64> = Side::BOTH
-                .iter()
-                .map(|s| {
-                    model
-                        .arm(*s)
-                        .palm_pose(&arm_q(*s, &out.position_rad))
-                        .translation
-                        .vector
-                        .y
-                })
-                .collect();
-            let palm_z = model
-                .arm(Side::Left)
-                .palm_pose(&arm_q(Side::Left, &state.position_rad))
-                .translation
-                .vector
-                .z;
-            println!(
-                "{cycle:4} {:12} x {:.3} palm y meas {:+.3} {:+.3} cmd {:+.3} {:+.3} z {:.3} | force L {:?} | palm N {:.1} {:.1} | obj z {:.3}",
-                out.state.name(), model.arm(Side::Right).palm_pose(&arm_q(Side::Right, &state.position_rad)).translation.vector.x, measured[0], measured[1], commanded[0], commanded[1], palm_z,
-                sense.force_n[0].map(|f| (f * 10.0).round() / 10.0),
-                world.palm_force_n()[0], world.palm_force_n()[1],
-                truth.object_in_torso.translation_m[2]
-            );
-            last_state = out.state;
+        let lift_m =
+            truth.object_in_torso.translation_m[2] - truth.initial_object_in_torso.translation_m[2];
+        max_lift_m = max_lift_m.max(lift_m);
+        if lift_m >= 0.05 {
+            let since = *lifted_since_s.get_or_insert(truth.sim_time_s);
+            hold_s = hold_s.max(truth.sim_time_s - since);
+        } else {
+            lifted_since_s = None;
         }
+        if !quiet && (out.state != last_state || cycle % 10 == 0) {
+            let palm = |side: Side, q: &[f64; DOF]| {
+                model
+                    .arm(side)
+                    .palm_pose(&arm_q(side, q))
+                    .translation
+                    .vector
+            };
+            let (left, right) = (
+                palm(Side::Left, &state.position_rad),
+                palm(Side::Right, &state.position_rad),
+            );
+            let (left_cmd, right_cmd) = (
+                palm(Side::Left, &out.position_rad),
+                palm(Side::Right, &out.position_rad),
+            );
+            println!(
+                "{cycle:4} {:12} palms L {:+.3} {:+.3} {:+.3} R {:+.3} {:+.3} {:+.3} | sep meas {:.3} cmd {:.3} | force L {:?} R {:?} | palm N {:.1} {:.1} | obj {:+.3} {:+.3} lift {:+.3}",
+                out.state.name(),
+                left.x, left.y, left.z, right.x, right.y, right.z,
+                (left - right).norm(),
+                (left_cmd - right_cmd).norm(),
+                sense.force_n[0].map(|f| (f * 10.0).round() / 10.0),
+                sense.force_n[1].map(|f| (f * 10.0).round() / 10.0),
+                world.palm_force_n()[0],
+                world.palm_force_n()[1],
+                truth.object_in_torso.translation_m[0],
+                truth.object_in_torso.translation_m[1],
+                lift_m,
+            );
+        }
+        last_state = out.state;
         if cycle == 4 && executor.last_rejection().is_some() {
             println!("goal rejected: {}", executor.last_rejection());
+            break;
         }
         if out.state == ExecutorState::Fault {
             println!("fault: {}", executor.fault());
             break;
+        }
+        if out.state == ExecutorState::Done {
+            let at = *done_at_s.get_or_insert(truth.sim_time_s);
+            if truth.sim_time_s - at > 1.0 {
+                break;
+            }
         }
         command.position_rad = out.position_rad;
         command.mode = out.mode as u32;
         world.apply_command(&command)?;
         world.step_period(CONTROL_PERIOD_S)?;
     }
+    let success = max_lift_m >= 0.05 && hold_s >= 2.0;
+    println!(
+        "{name}: {} — lifted {max_lift_m:.3} m, held {hold_s:.2} s, executor {}, object at ({:+.3}, {:+.3}) m",
+        if success { "SUCCESS" } else { "FAILURE" },
+        last_state.name(),
+        truth.object_in_torso.translation_m[0],
+        truth.object_in_torso.translation_m[1],
+    );
     Ok(())
 }

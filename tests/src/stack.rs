@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
 use bdg_rt::executor::SafetyEnvelope;
 use iceoryx2::node::Node;
@@ -579,8 +579,10 @@ impl Stack {
     /// goal's seq. The executor takes it only in Idle.
     pub fn send_goal(&mut self) -> u64 {
         self.poll();
-        let target = HugTarget::from_object_truth(self.truth());
-        let goal = analytic_grasp(&self.model, &target, &HugShape::default()).expect("a grasp");
+        let target = ObjectGeometry::from_object_truth(self.truth()).expect("an object");
+        let goal = analytic_grasp(&self.model, &target, &GraspRules::default())
+            .expect("a grasp")
+            .joints_rad;
         self.goal_seq += 1;
         let mut set = GraspSet::zeroed();
         set.header = Header::now(self.goal_seq, source::LAUNCHER);

@@ -1,5 +1,5 @@
 //! Scans box centroids for which the analytic hug is reachable (a tool for choosing scenes).
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
 use nalgebra::Vector3;
 
@@ -15,13 +15,13 @@ fn main() -> anyhow::Result<()> {
         let mut row = format!("z={z:+.2}: ");
         for xi in 0..8 {
             let x = 0.2 + 0.05 * xi as f64;
-            let target = HugTarget {
-                centroid_in_torso: Vector3::new(x, 0.0, z),
-                half_width_m,
-                half_height_m: 0.125,
-            };
+            let target = ObjectGeometry::upright_box(
+                Vector3::new(x, 0.0, z),
+                [0.30, 2.0 * half_width_m, 0.25],
+                0.0,
+            )?;
             row.push(
-                if analytic_grasp(&model, &target, &HugShape::default()).is_ok() {
+                if analytic_grasp(&model, &target, &GraspRules::default()).is_ok() {
                     '#'
                 } else {
                     '.'

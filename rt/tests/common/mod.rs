@@ -2,7 +2,7 @@
 
 #![allow(dead_code)]
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::CommandOut;
 use nalgebra::Vector3;
@@ -73,12 +73,9 @@ impl FakeRobot {
     }
 }
 
-pub fn hug_target() -> HugTarget {
-    HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: 0.2,
-        half_height_m: 0.125,
-    }
+pub fn hug_target() -> ObjectGeometry {
+    ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.125), [0.30, 0.40, 0.25], 0.0)
+        .expect("the default box")
 }
 
 pub fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
@@ -94,5 +91,7 @@ pub fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
 /// The analytic hug of [`hug_target`].
 pub fn goal() -> [f64; DOF] {
     let model = RobotModel::own().expect("own model");
-    analytic_grasp(&model, &hug_target(), &HugShape::default()).expect("the hug is reachable")
+    analytic_grasp(&model, &hug_target(), &GraspRules::default())
+        .expect("the hug is reachable")
+        .joints_rad
 }

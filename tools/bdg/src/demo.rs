@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
 use shm_schema::ports::{open_node, Publisher, Subscriber};
 use shm_schema::{
@@ -37,18 +37,6 @@ fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
         *switch = false;
     }
     Ok(())
-}
-
-/// The hug target of the object the simulator reports, refusing an object with no extent.
-fn hug_target(truth: &ObjectTruth) -> Result<HugTarget> {
-    let target = HugTarget::from_object_truth(truth);
-    if !(target.half_width_m.is_finite() && target.half_width_m > 0.0) {
-        bail!(
-            "the simulator reports an object of extent {:?} m: nothing to grasp",
-            truth.object_extent_m
-        );
-    }
-    Ok(target)
 }
 
 /// One trial. Exit code 0 on success, 1 on failure, 2 when the stack itself broke.
@@ -226,9 +214,11 @@ fn supervise(
 
         if goal_sent_at.is_none() {
             if have_status && have_truth && status.cycle > 0 && state == ExecutorState::Idle {
-                let target = hug_target(&truth)?;
-                let goal = analytic_grasp(model, &target, &HugShape::default())
-                    .context("no analytic grasp")?;
+                let target = ObjectGeometry::from_object_truth(&truth)
+                    .context("the simulator reports no object to grasp")?;
+                let goal = analytic_grasp(model, &target, &GraspRules::default())
+                    .context("no analytic grasp")?
+                    .joints_rad;
                 let mut set = GraspSet::zeroed();
                 set.header = Header::now(1, source::LAUNCHER);
                 set.count = 1;
@@ -240,8 +230,14 @@ fn supervise(
                 goal_sent_at = Some(Instant::now());
                 let c = target.centroid_in_torso;
                 println!(
-                    "bdg demo: goal sent: palms on the faces y = ±{:.3} m of the object at ({:.3}, {:.3}, {:.3}) m",
-                    target.half_width_m, c.x, c.y, c.z
+                    "bdg demo: goal sent: {} object at ({:.3}, {:.3}, {:.3}) m, yaw {:.1}°, half extents {:.3} × {:.3} m",
+                    target.profile.name(),
+                    c.x,
+                    c.y,
+                    c.z,
+                    target.yaw_rad.to_degrees(),
+                    target.half_extent_m[0],
+                    target.half_extent_m[1]
                 );
             }
         } else {

@@ -409,6 +409,18 @@ impl ObjectShape {
         }
     }
 
+    /// Outer radii at the top and at the bottom of a round object (`ObjectTruth`'s
+    /// `object_top_radius_m`, `object_bottom_radius_m`), m; `[0, 0]` for a box.
+    pub fn top_bottom_radii_m(&self) -> [f64; 2] {
+        match self {
+            ObjectShape::Box { .. } => [0.0, 0.0],
+            ObjectShape::Ball { radius_m } | ObjectShape::Barrel { radius_m, .. } => {
+                [*radius_m, *radius_m]
+            }
+            ObjectShape::Bucket(v) | ObjectShape::Basin(v) => [v.top_radius_m, v.bottom_radius_m],
+        }
+    }
+
     /// The kind as `ObjectTruth::object_kind`: 1 box, 2 ball, 3 bucket, 4 basin, 5 barrel.
     pub fn wire_kind(&self) -> u32 {
         match self {

@@ -276,6 +276,8 @@ impl SimWorld {
         out.object_mass_kg = self.scene.object.mass_kg;
         out.object_kind = self.scene.object.shape.wire_kind();
         out.reserved = 0;
+        [out.object_top_radius_m, out.object_bottom_radius_m] =
+            self.scene.object.shape.top_bottom_radii_m();
     }
 
     /// Object pose in the torso frame (its frame is the centre of its bounding box).
