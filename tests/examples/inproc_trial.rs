@@ -3,7 +3,7 @@
 //!
 //! ```sh
 //! cargo run --release -p bdg_tests --example inproc_trial -- [--scene FILE.toml]
-//!     [--cloud] [--no-refine] [--quiet] [--set RULE=VALUE]...
+//!     [--cloud] [--no-refine] [--quiet] [--print-goal] [--set RULE=VALUE]...
 //! ```
 //!
 //! `--cloud` takes the geometry from the head camera's cloud (`bdg_perception::perceive` on
@@ -41,13 +41,13 @@ fn set_rule(rules: &mut GraspRules, assignment: &str) -> anyhow::Result<()> {
                 rules
                     .tilts
                     .get_mut(index)
-                    .context("tilt index 0..4")?
+                    .context("tilt index 0..5")?
                     .fingers_down_rad = value;
             } else if let Some(index) = indexed("palm_below_top_m.") {
                 rules
                     .tilts
                     .get_mut(index)
-                    .context("tilt index 0..4")?
+                    .context("tilt index 0..5")?
                     .palm_below_top_m = value;
             } else {
                 bail!("unknown rule {other}");
@@ -71,7 +71,7 @@ fn main() -> anyhow::Result<()> {
     let mut config = ExecutorConfig::default();
     let mut rules = GraspRules::default();
     let mut scene = SceneConfig::default();
-    let (mut quiet, mut from_cloud) = (false, false);
+    let (mut quiet, mut from_cloud, mut print_goal) = (false, false, false);
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         match arg.as_str() {
@@ -81,6 +81,7 @@ fn main() -> anyhow::Result<()> {
             }
             "--quiet" => quiet = true,
             "--cloud" => from_cloud = true,
+            "--print-goal" => print_goal = true,
             "--scene" => {
                 let path = args.next().context("--scene FILE")?;
                 scene = SceneConfig::from_toml_file(std::path::Path::new(&path))?;
@@ -99,6 +100,9 @@ fn main() -> anyhow::Result<()> {
     let mut last_state = ExecutorState::Idle;
     let (mut max_lift_m, mut lifted_since_s, mut hold_s) = (0.0f64, None::<f64>, 0.0f64);
     let mut done_at_s = None::<f64>;
+    // During Hold: how far the object holds the palms apart beyond their command (what the
+    // executor's coming load check reads), the smallest value, m.
+    let mut held_apart_m = f64::INFINITY;
     for cycle in 1..=2000u64 {
         world.fill_joint_state(&mut state);
         world.fill_hand_sense(&mut sense);
@@ -122,7 +126,7 @@ fn main() -> anyhow::Result<()> {
                 grasp.tilts[0].fingers_down_rad.to_degrees(),
                 grasp.tilts[1].fingers_down_rad.to_degrees()
             );
-            if std::env::var_os("INPROC_PRINT_GOAL").is_some() {
+            if print_goal {
                 println!("goal: {:.2?}", &grasp.joints_rad[..14]);
             }
             set.candidates[0].joints_rad = grasp.joints_rad;
@@ -146,14 +150,19 @@ fn main() -> anyhow::Result<()> {
         } else {
             lifted_since_s = None;
         }
+        let palm = |side: Side, q: &[f64; DOF]| {
+            model
+                .arm(side)
+                .palm_pose(&arm_q(side, q))
+                .translation
+                .vector
+        };
+        if out.state == ExecutorState::Hold {
+            let separation = |q: &[f64; DOF]| (palm(Side::Left, q) - palm(Side::Right, q)).norm();
+            held_apart_m =
+                held_apart_m.min(separation(&state.position_rad) - separation(&out.position_rad));
+        }
         if !quiet && (out.state != last_state || cycle % 10 == 0) {
-            let palm = |side: Side, q: &[f64; DOF]| {
-                model
-                    .arm(side)
-                    .palm_pose(&arm_q(side, q))
-                    .translation
-                    .vector
-            };
             let (left, right) = (
                 palm(Side::Left, &state.position_rad),
                 palm(Side::Right, &state.position_rad),
@@ -199,9 +208,10 @@ fn main() -> anyhow::Result<()> {
     }
     let success = max_lift_m >= 0.05 && hold_s >= 2.0;
     println!(
-        "{name}: {} — lifted {max_lift_m:.3} m, held {hold_s:.2} s, executor {}, object at ({:+.3}, {:+.3}) m",
+        "{name}: {} — lifted {max_lift_m:.3} m, held {hold_s:.2} s, executor {}, palms held {:.1} mm apart beyond their command, object at ({:+.3}, {:+.3}) m",
         if success { "SUCCESS" } else { "FAILURE" },
         last_state.name(),
+        held_apart_m * 1e3,
         truth.object_in_torso.translation_m[0],
         truth.object_in_torso.translation_m[1],
     );

@@ -44,7 +44,7 @@ pub struct GraspRules {
     /// the palm pose. The first (fingers 45° down, palm 1.2 cm below the top edge) is the
     /// grasp of the module doc; steeper fingers reach palms turned toward the front or the
     /// back (a box yawed by 25–45°), which the wrist's ±26° pitch cannot at 45°.
-    pub tilts: [PalmTilt; 4],
+    pub tilts: [PalmTilt; 5],
     /// The executor's pregrasp: each palm is also reached this far back along its normal, m
     /// (`ExecutorConfig::pregrasp_backoff_m`; a goal whose pregrasp is out of reach is refused).
     pub pregrasp_backoff_m: f64,
@@ -96,16 +96,21 @@ impl PalmTilt {
     /// Thumb clearance above the top edge at every tilt of [`PalmTilt::THUMB_OVER_TOP`], m.
     pub const THUMB_MARGIN_M: f64 = 0.0026;
 
-    /// Fingers 45°, 60°, 75°, 90° down, each palm as high as puts the lowest corner of the
-    /// thumb's collision boxes that stands proud of the palm plane (hand open)
+    /// Fingers 45°, 30°, 60°, 75°, 90° down, each palm as high as puts the lowest corner of
+    /// the thumb's collision boxes that stands proud of the palm plane (hand open)
     /// [`THUMB_MARGIN_M`](Self::THUMB_MARGIN_M) above the top edge — so the thumb passes over
     /// it. The steeper the fingers, the more the thumb swings down beside the palm: at 45° the
     /// palm sits 1.2 cm below the edge, at 90° 3 cm above it (the fingers then take the face).
-    /// Kept equal to the model's geometry by a test.
-    pub const THUMB_OVER_TOP: [PalmTilt; 4] = [
+    /// 30° comes second, for an object so low (a basin) that fingers at 45° would reach under
+    /// the table top; the steeper ones after it. Kept equal to the model's geometry by a test.
+    pub const THUMB_OVER_TOP: [PalmTilt; 5] = [
         PalmTilt {
             fingers_down_rad: std::f64::consts::FRAC_PI_4,
             palm_below_top_m: 0.0120,
+        },
+        PalmTilt {
+            fingers_down_rad: std::f64::consts::FRAC_PI_6,
+            palm_below_top_m: 0.0173,
         },
         PalmTilt {
             fingers_down_rad: std::f64::consts::FRAC_PI_3,
@@ -361,6 +366,7 @@ fn seeds(model: &RobotModel, side: Side) -> Vec<[f64; ARM_JOINTS]> {
 /// approach is known to pass clear of the table and the object.
 fn reach(
     model: &RobotModel,
+    body: &approach::ArmBody,
     geometry: &ObjectGeometry,
     side: Side,
     palm: &Isometry3<f64>,
@@ -383,7 +389,8 @@ fn reach(
         match result {
             Ok((q, q2)) => {
                 let start = mirrored(side, &rules.approach_start_rad);
-                if !approach::approach_is_clear(arm, geometry, &start, &q2, rules.approach_margin_m)
+                let margin_m = rules.approach_margin_m;
+                if !approach::approach_is_clear(model, body, side, geometry, &start, &q2, margin_m)
                 {
                     continue;
                 }
@@ -479,6 +486,7 @@ pub fn analytic_grasp(
         ..IkParams::default()
     };
     let tilts = tilts_for(geometry, rules);
+    let bodies = Side::BOTH.map(|side| approach::ArmBody::of(model, side));
     let mut first_error = None;
     'axes: for &axis in palm_axes(geometry) {
         let mut grasp = AnalyticGrasp {
@@ -491,7 +499,15 @@ pub fn analytic_grasp(
             let mut reached = false;
             for &tilt in &tilts {
                 let palm = palm_poses_across(geometry, rules, axis, [tilt; 2])[side.index()];
-                match reach(model, geometry, side, &palm, rules, &params) {
+                match reach(
+                    model,
+                    &bodies[side.index()],
+                    geometry,
+                    side,
+                    &palm,
+                    rules,
+                    &params,
+                ) {
                     Ok(q) => {
                         grasp.joints_rad[side.arm()].copy_from_slice(&q);
                         grasp.palms_in_torso[side.index()] = palm;
@@ -569,12 +585,17 @@ mod tests {
         let model = RobotModel::own().expect("own model loads");
         let grasp = analytic_grasp(&model, &geometry, &rules).expect("reachable");
         for (side, outward) in [(Side::Left, face_normal), (Side::Right, -face_normal)] {
-            let reached = model.arm(side).palm_pose(&crate::arm_q(side, &grasp.joints_rad));
+            let reached = model
+                .arm(side)
+                .palm_pose(&crate::arm_q(side, &grasp.joints_rad));
             let chosen = grasp.palms_in_torso[side.index()];
             let position_error = (reached.translation.vector - chosen.translation.vector).norm();
             assert!(position_error < 1e-3, "{side:?}: {position_error} m");
             let normal = reached.rotation * Vector3::z();
-            assert!(normal.angle(&-outward) < 0.01, "{side:?}: normal {normal:?}");
+            assert!(
+                normal.angle(&-outward) < 0.01,
+                "{side:?}: normal {normal:?}"
+            );
             let offset = chosen.translation.vector - centre;
             assert!((offset.dot(&outward) - 0.21).abs() < 1e-9, "{offset:?}");
         }
@@ -604,8 +625,11 @@ mod tests {
                 );
                 for corner in 0..8 {
                     let sign = |bit: usize| if corner & bit == 0 { -0.5 } else { 0.5 };
-                    let local =
-                        nalgebra::Point3::new(sign(1) * size[0], sign(2) * size[1], sign(4) * size[2]);
+                    let local = nalgebra::Point3::new(
+                        sign(1) * size[0],
+                        sign(2) * size[1],
+                        sign(4) * size[2],
+                    );
                     let in_palm = palm.inverse() * (link_in_torso * (origin * local));
                     if in_palm.z > 0.002 {
                         corners.push(in_palm.coords);
@@ -622,7 +646,11 @@ mod tests {
         let geometry = default_box();
         for side in Side::BOTH {
             let corners = proud_thumb_corners(&model, side);
-            assert!(corners.len() >= 8, "{side:?}: {} thumb corners", corners.len());
+            assert!(
+                corners.len() >= 8,
+                "{side:?}: {} thumb corners",
+                corners.len()
+            );
             for tilt in PalmTilt::THUMB_OVER_TOP {
                 let palm = palm_poses_across(&geometry, &GraspRules::default(), 1, [tilt; 2])
                     [side.index()];
