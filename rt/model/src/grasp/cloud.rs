@@ -14,12 +14,16 @@
 //!   circle none (its outline stays 0.41 of its radius from each); at least
 //!   [`BOX_CORNERS_SEEN`] of the four make a box, so a corner the view cuts off (the image
 //!   edge, the segmentation) still leaves one.
-//! - **radii of a round wall**: the top band's farthest points from the axis (the rim's outer
-//!   edge, seen all round from above); the bottom band's farthest points (the front wall's foot).
+//! - **axis and radii of a round wall**: a circle through the corners of the top band's convex
+//!   outline — the rim's (or the top disc's) outer edge; where the image's edge cuts the rim,
+//!   the cut is one straight hull edge whose two ends still lie on the circle, so the fit
+//!   holds. The radii: the top band's farthest points from that axis (the rim's outer edge),
+//!   and those of a band just above the support (the front wall's foot), extrapolated to the
+//!   support.
 
-use nalgebra::{Matrix4, Vector2, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, Vector2, Vector3, Vector4};
 
-use super::geometry::{min_area_rectangle, GeometryError, ObjectGeometry, Profile};
+use super::geometry::{convex_hull, min_area_rectangle, GeometryError, ObjectGeometry, Profile};
 
 /// Fewest points a geometry is estimated from.
 pub const MIN_CLOUD_POINTS: usize = 30;
@@ -27,18 +31,24 @@ pub const MIN_CLOUD_POINTS: usize = 30;
 /// A sphere fit leaving an RMS residual below this fraction of its radius makes a ball.
 pub const BALL_FIT_RMS_FRACTION: f64 = 0.04;
 
-/// Corners of the top outline's enclosing rectangle with a point near them that make a box.
-pub const BOX_CORNERS_SEEN: usize = 2;
+/// Corners of the top outline's enclosing rectangle with a point near them that make a box
+/// (a circle cut by the image's edge can put points near two, never three).
+pub const BOX_CORNERS_SEEN: usize = 3;
 
-/// "Near a corner": within this fraction of the rectangle's shorter half side (a circle's
-/// outline stays √2 − 1 ≈ 0.41 of its radius from the corners), m/m ...
-const CORNER_FRACTION: f64 = 0.12;
+/// "Near a corner": within this fraction of the rectangle's shorter half side — half the
+/// 0.41 of its radius a circle's outline stays from the corners of its square, so a round rim
+/// never has one; a box's corner loses points to the segmentation's edge trimming and the
+/// downsampling (measured: 1.9 cm at a 28 cm box's near corner) — m/m ...
+const CORNER_FRACTION: f64 = 0.2;
 /// ... but at least this, m (the cloud's point spacing).
 const CORNER_MIN_M: f64 = 0.012;
 
 /// Height of the top and bottom bands, as a fraction of the object's height (at most 3 cm).
 const BAND_FRACTION: f64 = 0.15;
 const BAND_MAX_M: f64 = 0.03;
+
+/// The wall's low band starts this far above the lowest points, m.
+const FOOT_LIFT_M: f64 = 0.012;
 
 /// Which fraction of points may lie beyond a robust extreme (noise and stray points).
 const EXTREME_FRACTION: f64 = 0.01;
@@ -48,6 +58,27 @@ fn quantile(values: &mut [f64], fraction: f64) -> f64 {
     values.sort_by(f64::total_cmp);
     let index = ((values.len() - 1) as f64 * fraction.clamp(0.0, 1.0)).round() as usize;
     values[index]
+}
+
+/// Least-squares circle through `points` (|p|² = 2 c·p + d): centre and radius.
+fn fit_circle(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, f64)> {
+    if points.len() < 3 {
+        return None;
+    }
+    let mean = points.iter().sum::<Vector2<f64>>() / points.len() as f64;
+    let mut normal = Matrix3::<f64>::zeros();
+    let mut rhs = Vector3::<f64>::zeros();
+    for p in points {
+        let q = p - mean;
+        let row = Vector3::new(2.0 * q.x, 2.0 * q.y, 1.0);
+        normal += row * row.transpose();
+        rhs += row * q.norm_squared();
+    }
+    let solution = normal.lu().solve(&rhs)?;
+    let centre = Vector2::new(solution.x, solution.y);
+    let radius_squared = solution.z + centre.norm_squared();
+    (radius_squared.is_finite() && radius_squared > 0.0)
+        .then(|| (centre + mean, radius_squared.sqrt()))
 }
 
 /// Least-squares sphere through `points` (|p|² = 2 c·p + d): centre, radius, RMS residual.
@@ -106,7 +137,8 @@ impl ObjectGeometry {
         let top_z = quantile(&mut heights, 1.0 - EXTREME_FRACTION);
         let low_z = quantile(&mut heights, EXTREME_FRACTION);
         let height = top_z - low_z;
-        if !(height > 1e-3) {
+        // Every point is finite here, so the height is too.
+        if height <= 1e-3 {
             return Err(GeometryError::Degenerate {
                 what: "height",
                 value_m: height,
@@ -144,7 +176,8 @@ impl ObjectGeometry {
             .filter(|corner| top_band.iter().any(|p| (p - *corner).norm() < near_m))
             .count();
         let geometry = if corners_seen < BOX_CORNERS_SEEN {
-            let axis = outline.centre;
+            let axis =
+                fit_circle(&convex_hull(&top_band)).map_or(outline.centre, |(centre, _)| centre);
             let distances = |keep: &dyn Fn(f64) -> bool| {
                 let mut d: Vec<f64> = points
                     .iter()
@@ -157,8 +190,16 @@ impl ObjectGeometry {
                     quantile(&mut d, 1.0 - EXTREME_FRACTION)
                 }
             };
+            // The wall's radius at the top and in a band just above the support (lifted off
+            // it: the perception gives back to the object the table it sees under a flared
+            // rim, and the inner floor shows through a vessel's opening), the outermost
+            // points of each; extrapolated linearly down to the support.
             let top_radius_m = distances(&|z| z >= top_z - band);
-            let bottom_radius_m = distances(&|z| z <= low_z + band);
+            let low_from = low_z + FOOT_LIFT_M;
+            let low_to = low_from + band;
+            let low_radius_m = distances(&|z| (low_from..=low_to).contains(&z));
+            let slope = (top_radius_m - low_radius_m) / (top_z - low_to).max(1e-3);
+            let bottom_radius_m = low_radius_m - slope * (low_to - low_z);
             ObjectGeometry {
                 centroid_in_torso: Vector3::new(axis.x, axis.y, centre_z),
                 support_z_m: low_z,
@@ -269,6 +310,64 @@ mod tests {
         }
         assert!((g.centroid_in_torso - centre).norm() < 1e-3);
         assert!(g.support_z_m.abs() < 1e-3);
+    }
+
+    /// A noise-free view of a flared bucket from above and in front: its rim all round, the
+    /// inside of its back wall, and the outside of its front wall.
+    fn bucket_cloud(
+        centre_xy: Vector2<f64>,
+        top_r: f64,
+        bottom_r: f64,
+        height: f64,
+    ) -> Vec<[f32; 3]> {
+        let mut points = Vec::new();
+        for i in 0..72 {
+            let azimuth = std::f64::consts::TAU * i as f64 / 72.0;
+            let direction = Vector2::new(azimuth.cos(), azimuth.sin());
+            let faces_camera = direction.x < -0.2;
+            for j in 0..=20 {
+                let z = height * j as f64 / 20.0;
+                let r = bottom_r + (top_r - bottom_r) * z / height;
+                let at = |radius: f64| centre_xy + direction * radius;
+                if faces_camera {
+                    points.push((at(r), z));
+                } else if z > 0.3 * height {
+                    points.push((at(r - 0.008), z));
+                }
+            }
+            points.push((centre_xy + direction * (top_r - 0.004), height));
+        }
+        points
+            .into_iter()
+            .map(|(xy, z)| [xy.x as f32, xy.y as f32, z as f32])
+            .collect()
+    }
+
+    #[test]
+    fn a_synthetic_bucket_cloud_is_round_with_its_rim_and_foot_radii() {
+        let centre = Vector2::new(0.46, 0.05);
+        let cloud = bucket_cloud(centre, 0.16, 0.13, 0.26);
+        let g = ObjectGeometry::from_cloud(&cloud).expect("geometry");
+        let Profile::RoundWalled {
+            top_radius_m,
+            bottom_radius_m,
+        } = g.profile
+        else {
+            panic!("expected a round wall: {g:?}");
+        };
+        assert!((top_radius_m - 0.16).abs() < 0.003, "{g:?}");
+        assert!((bottom_radius_m - 0.13).abs() < 0.006, "{g:?}");
+        assert!((g.centroid_in_torso.xy() - centre).norm() < 0.003, "{g:?}");
+        assert!((g.half_width_at(1, 0.25) - 0.1588).abs() < 0.004, "{g:?}");
+        // The image's edge cuts off the front of the rim: one straight hull edge, whose ends
+        // still lie on the circle.
+        let cut: Vec<[f32; 3]> = cloud
+            .into_iter()
+            .filter(|p| f64::from(p[0]) > centre.x - 0.10)
+            .collect();
+        let g = ObjectGeometry::from_cloud(&cut).expect("geometry");
+        assert!(matches!(g.profile, Profile::RoundWalled { .. }), "{g:?}");
+        assert!((g.centroid_in_torso.xy() - centre).norm() < 0.005, "{g:?}");
     }
 
     #[test]

@@ -319,7 +319,7 @@ impl Rectangle {
 }
 
 /// Convex hull, counter-clockwise, by the monotone chain.
-fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+pub(crate) fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     let mut sorted: Vec<Vector2<f64>> = points.to_vec();
     sorted.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     sorted.dedup();
@@ -371,7 +371,8 @@ pub(crate) fn min_area_rectangle(points: &[Vector2<f64>]) -> Result<Rectangle, G
             value_m: hull_area.max(0.0),
         });
     }
-    let mut best: Option<(f64, Vector2<f64>, [f64; 2], [f64; 2])> = None;
+    // (area, first axis, its span, the second axis's span) of the best rectangle so far.
+    let mut best: Option<(f64, Vector2<f64>, [[f64; 2]; 2])> = None;
     for i in 0..hull.len() {
         let edge = hull[(i + 1) % hull.len()] - hull[i];
         if edge.norm() < 1e-12 {
@@ -379,28 +380,22 @@ pub(crate) fn min_area_rectangle(points: &[Vector2<f64>]) -> Result<Rectangle, G
         }
         let u = edge.normalize();
         let v = Vector2::new(-u.y, u.x);
-        let (mut lo_u, mut hi_u, mut lo_v, mut hi_v) = (
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        );
+        let mut spans = [[f64::INFINITY, f64::NEG_INFINITY]; 2];
         for p in &hull {
-            let (a, b) = (p.dot(&u), p.dot(&v));
-            lo_u = lo_u.min(a);
-            hi_u = hi_u.max(a);
-            lo_v = lo_v.min(b);
-            hi_v = hi_v.max(b);
+            for (span, value) in spans.iter_mut().zip([p.dot(&u), p.dot(&v)]) {
+                span[0] = span[0].min(value);
+                span[1] = span[1].max(value);
+            }
         }
-        let area = (hi_u - lo_u) * (hi_v - lo_v);
+        let area = (spans[0][1] - spans[0][0]) * (spans[1][1] - spans[1][0]);
         if best
             .as_ref()
             .is_none_or(|(best_area, ..)| area < *best_area - 1e-12)
         {
-            best = Some((area, u, [lo_u, hi_u], [lo_v, hi_v]));
+            best = Some((area, u, spans));
         }
     }
-    let Some((_, u, [lo_u, hi_u], [lo_v, hi_v])) = best else {
+    let Some((_, u, [[lo_u, hi_u], [lo_v, hi_v]])) = best else {
         return Err(GeometryError::Degenerate {
             what: "footprint area",
             value_m: 0.0,
