@@ -384,6 +384,20 @@ fn force_above_the_ceiling_faults() {
     );
 }
 
+/// The analytic grasp checks that the executor can plan, squeeze and lift from its goal, with
+/// the executor's own figures: they must stay the same numbers.
+#[test]
+fn the_analytic_grasp_plans_with_the_executors_figures() {
+    let rules = GraspRules::default();
+    let config = ExecutorConfig::default();
+    assert_eq!(rules.pregrasp_backoff_m, config.pregrasp_backoff_m);
+    assert_eq!(rules.lift_height_m, config.lift_height_m);
+    assert_eq!(
+        rules.approach_start_rad[1],
+        config.lateral_shoulder_roll_rad
+    );
+}
+
 #[test]
 fn palm_on_face_poses_are_what_the_goal_reaches() {
     let model = RobotModel::own().expect("own model");

@@ -22,7 +22,19 @@
 //! 4.9 cm off the face and only the thumbs press). With the palm a centimetre below the top
 //! edge and the fingers 45° down, the thumb and the wrist pass over the top edge — the way a
 //! person carries a box from the sides, thumbs on top. On a ball that height is its crown,
-//! where the palms squeeze it out upwards: there the palms go to the equator instead.
+//! where the palms squeeze it out upwards: there the palms go to the equator instead. Where
+//! an arm cannot reach a face at 45° (a face turned toward the front or the back) or the
+//! fingers would reach under the table (a low basin), other tilts follow, each with the palm
+//! as high as keeps the thumb over the edge ([`PalmTilt::THUMB_OVER_TOP`]).
+//!
+//! Which arm posture: a palm pose has several, and the executor moves to the goal in straight
+//! joint-space lines from the arms' rest pose. The grasp takes the posture nearest the one the
+//! arms hold the default box in, among those the executor can run: its pregrasp solvable from
+//! the goal, its approach clear of the object and above the table, its squeeze and lift
+//! trackable (`posture.rs`, `approach.rs`). When none exists the grasp is an error, not a
+//! goal: a box yawed 45° straight ahead is such a case — the arm on the face that looks back
+//! at the torso cannot come round to it — while shifted 13 cm toward that arm it is grasped
+//! (`cargo run --release -p bdg_model --example reach_scan -- 0.28 0.28 0.30 45` maps where).
 
 mod approach;
 mod cloud;
@@ -43,8 +55,9 @@ pub struct GraspRules {
     pub clearance_m: f64,
     /// Box or wall: how the palm meets the face, tried in order for each arm until it reaches
     /// the palm pose. The first (fingers 45° down, palm 1.2 cm below the top edge) is the
-    /// grasp of the module doc; steeper fingers reach palms turned toward the front or the
-    /// back (a box yawed by 25–45°), which the wrist's ±26° pitch cannot at 45°.
+    /// grasp of the module doc; flatter fingers keep clear of the table beside a low object,
+    /// steeper ones reach palms turned toward the front or the back (a box yawed by 25–45°),
+    /// which the wrist's ±26° pitch cannot at 45°.
     pub tilts: [PalmTilt; 5],
     /// The executor's pregrasp: each palm is also reached this far back along its normal, m
     /// (`ExecutorConfig::pregrasp_backoff_m`; a goal whose pregrasp is out of reach is refused).
