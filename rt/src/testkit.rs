@@ -13,7 +13,7 @@
 //!   `-Jᵀ w` for `w` = half the weight down at each palm, as a real arm's torque sensing reads;
 //! - [`FakeRobot::drop_object`] lets it fall out (a slip).
 
-use bdg_model::grasp::{analytic_grasp, GraspError, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspError, GraspRules, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel, ARM_JOINTS};
 use nalgebra::{SVector, Vector3, Vector6};
 use shm_schema::{Digit, GraspSet, HandSense, Header, JointState, Side, Zeroable, DOF, PADS};
@@ -226,13 +226,14 @@ pub fn grasp_set(goal: &[f64; DOF], seq: u64) -> GraspSet {
     )
 }
 
-/// The analytic hug of [`FakeObject::DEFAULT_BOX`] standing 0.45 m in front of the torso.
+/// The analytic hug of [`FakeObject::DEFAULT_BOX`]: the simulator's default box (0.30 × 0.40 ×
+/// 0.25 m) standing 0.45 m in front of the torso, the 0.40 m side between the palms.
 pub fn default_box_goal(model: &RobotModel) -> Result<[f64; DOF], GraspError> {
     let object = FakeObject::DEFAULT_BOX;
-    let target = HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.5 * object.top_z_m),
-        half_width_m: object.half_width_m,
-        half_height_m: 0.5 * object.top_z_m,
-    };
-    analytic_grasp(model, &target, &HugShape::default())
+    let geometry = ObjectGeometry::upright_box(
+        Vector3::new(0.45, 0.0, 0.5 * object.top_z_m),
+        [0.30, 2.0 * object.half_width_m, object.top_z_m],
+        0.0,
+    )?;
+    Ok(analytic_grasp(model, &geometry, &GraspRules::default())?.joints_rad)
 }

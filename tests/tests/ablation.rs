@@ -11,7 +11,7 @@
 
 use std::fmt::Write as _;
 
-use bdg_model::grasp::{analytic_grasp, HugShape, HugTarget};
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
 use bdg_rt::executor::{ExecutorConfig, StageSwitches};
 use bdg_sim::SceneConfig;
@@ -20,20 +20,19 @@ use nalgebra::Vector3;
 use shm_schema::{ExecutorState, DOF};
 
 /// The default scene's box: 0.30 × 0.40 × 0.25 m at x = 0.45 m, resting on the table at z = 0.
-fn default_box() -> HugTarget {
-    HugTarget {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.125),
-        half_width_m: 0.2,
-        half_height_m: 0.125,
-    }
+fn default_box() -> ObjectGeometry {
+    ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.125), [0.30, 0.40, 0.25], 0.0)
+        .expect("the default box")
 }
 
 fn goal(model: &RobotModel, clearance_m: f64) -> [f64; DOF] {
-    let shape = HugShape {
+    let rules = GraspRules {
         clearance_m,
-        ..HugShape::default()
+        ..GraspRules::default()
     };
-    analytic_grasp(model, &default_box(), &shape).expect("the hug is reachable")
+    analytic_grasp(model, &default_box(), &rules)
+        .expect("the hug is reachable")
+        .joints_rad
 }
 
 fn config(squeeze: bool, finger_close: bool) -> ExecutorConfig {
