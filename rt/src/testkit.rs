@@ -13,12 +13,12 @@
 //!   `-Jᵀ w` for `w` = half the weight down at each palm, as a real arm's torque sensing reads;
 //! - [`FakeRobot::drop_object`] lets it fall out (a slip).
 
-use bdg_model::grasp::{analytic_grasp, GraspError, GraspRules, ObjectGeometry};
+use bdg_model::grasp::{analytic_grasp, GraspError, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel, ARM_JOINTS};
 use nalgebra::{SVector, Vector3, Vector6};
 use shm_schema::{Digit, GraspSet, HandSense, Header, JointState, Side, Zeroable, DOF, PADS};
 
-use crate::executor::CommandOut;
+use crate::executor::{CommandOut, ExecutorConfig};
 
 /// What a pressing palm pad reads, raw.
 pub const PALM_CONTACT_RAW: u16 = 2000;
@@ -235,5 +235,5 @@ pub fn default_box_goal(model: &RobotModel) -> Result<[f64; DOF], GraspError> {
         [0.30, 2.0 * object.half_width_m, object.top_z_m],
         0.0,
     )?;
-    Ok(analytic_grasp(model, &geometry, &GraspRules::default())?.joints_rad)
+    Ok(analytic_grasp(model, &geometry, &ExecutorConfig::default().grasp_rules())?.joints_rad)
 }

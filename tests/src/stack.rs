@@ -12,15 +12,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
+use bdg_model::grasp::{analytic_grasp, ObjectGeometry};
 use bdg_model::RobotModel;
-use bdg_rt::executor::SafetyEnvelope;
+use bdg_rt::executor::{ExecutorConfig, SafetyEnvelope};
 use iceoryx2::node::Node;
 use shm_schema::ports::{open_node, Ipc, Publisher, Subscriber, Topic};
 use shm_schema::{
-    grasp_flags, source, CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, Header,
-    JointCommand, JointState, ObjectCloud, ObjectTruth, OperatorCommand, OperatorCommandKind,
-    ReasonCode, ServiceNames, SimFault, Zeroable, HAND_DOF,
+    source, CommandMode, ExecutorState, ExecutorStatus, GraspSet, HandSense, Header, JointCommand,
+    JointState, ObjectCloud, ObjectTruth, OperatorCommand, OperatorCommandKind, ReasonCode,
+    ServiceNames, SimFault, HAND_DOF,
 };
 
 use crate::binary;
@@ -568,16 +568,14 @@ impl Stack {
     pub fn send_goal(&mut self) -> u64 {
         self.poll();
         let target = ObjectGeometry::from_object_truth(self.truth()).expect("an object");
-        let goal = analytic_grasp(&self.model, &target, &GraspRules::default())
+        // The fault tests change only timing figures of the executor (`stale_cycles`), never
+        // the lift or the pregrasp: the default executor's rules are the ones bdg-rt plans with.
+        let rules = ExecutorConfig::default().grasp_rules();
+        let goal = analytic_grasp(&self.model, &target, &rules)
             .expect("a grasp")
             .joints_rad;
         self.goal_seq += 1;
-        let mut set = GraspSet::zeroed();
-        set.header = Header::now(self.goal_seq, source::LAUNCHER);
-        set.count = 1;
-        set.candidates[0].joints_rad = goal;
-        set.candidates[0].score = 1.0;
-        set.candidates[0].flags = grasp_flags::VALID;
+        let set = GraspSet::one_candidate(&goal, Header::now(self.goal_seq, source::LAUNCHER));
         self.grasp_pub.publish(&set).expect("publish the goal");
         self.goal_seq
     }

@@ -28,7 +28,7 @@ fn default_box() -> ObjectGeometry {
 fn goal(model: &RobotModel, clearance_m: f64) -> [f64; DOF] {
     let rules = GraspRules {
         clearance_m,
-        ..GraspRules::default()
+        ..ExecutorConfig::default().grasp_rules()
     };
     analytic_grasp(model, &default_box(), &rules)
         .expect("the hug is reachable")

@@ -1,5 +1,6 @@
 //! Executor parameters: the paper's figures named once, with units in the names.
 
+use bdg_model::grasp::GraspRules;
 use serde::{Deserialize, Serialize};
 
 /// Which stages run. Switching one off is how the ablations are run.
@@ -160,6 +161,21 @@ pub struct ConfigError {
 }
 
 impl ExecutorConfig {
+    /// The analytic grasp's rules for an executor with this configuration: the pregrasp
+    /// back-off, the lift height and the approach's start posture (its shoulder abduction) are
+    /// this executor's own, so a goal the grasp picks is one this executor can plan and lift.
+    pub fn grasp_rules(&self) -> GraspRules {
+        let defaults = GraspRules::default();
+        let mut approach_start_rad = defaults.approach_start_rad;
+        approach_start_rad[1] = self.lateral_shoulder_roll_rad;
+        GraspRules {
+            pregrasp_backoff_m: self.pregrasp_backoff_m,
+            lift_height_m: self.lift_height_m,
+            approach_start_rad,
+            ..defaults
+        }
+    }
+
     /// Every number finite and in its range.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let positive: [(&'static str, f64); 17] = [
@@ -277,6 +293,23 @@ mod tests {
         assert_eq!(config.hold_s, 2.0);
         assert!(config.lift_height_m >= 0.05);
         assert_eq!(config.validate(), Ok(()));
+    }
+
+    #[test]
+    fn the_grasp_plans_with_the_executors_own_figures() {
+        let config = ExecutorConfig {
+            pregrasp_backoff_m: 0.06,
+            lift_height_m: 0.12,
+            lateral_shoulder_roll_rad: 0.9,
+            ..ExecutorConfig::default()
+        };
+        let rules = config.grasp_rules();
+        assert_eq!(rules.pregrasp_backoff_m, 0.06);
+        assert_eq!(rules.lift_height_m, 0.12);
+        assert_eq!(rules.approach_start_rad[1], 0.9);
+        // The defaults agree, so the grasp's own default rules describe the default executor.
+        let defaults = ExecutorConfig::default().grasp_rules();
+        assert_eq!(defaults, GraspRules::default());
     }
 
     #[test]

@@ -137,7 +137,15 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         cloud: cloud_sub,
         grasp: grasp_pub,
     };
-    let outcome = supervise(&mut supervisor, &ports, &model, args, &interrupted);
+    let grasp_rules = config.executor.grasp_rules();
+    let outcome = supervise(
+        &mut supervisor,
+        &ports,
+        &model,
+        &grasp_rules,
+        args,
+        &interrupted,
+    );
     supervisor.shutdown(Duration::from_secs(3));
     let _ = std::fs::remove_dir_all(&run_dir);
     outcome
@@ -155,6 +163,7 @@ fn supervise(
     supervisor: &mut Supervisor,
     ports: &LauncherPorts,
     model: &RobotModel,
+    grasp_rules: &GraspRules,
     args: &DemoArgs,
     interrupted: &AtomicBool,
 ) -> Result<ExitCode> {
@@ -221,7 +230,7 @@ fn supervise(
             if have_status && have_truth && status.cycle > 0 && state == ExecutorState::Idle {
                 let target = ObjectGeometry::from_object_truth(&truth)
                     .context("the simulator reports no object to grasp")?;
-                let goal = analytic_grasp(model, &target, &GraspRules::default())
+                let goal = analytic_grasp(model, &target, grasp_rules)
                     .context("no analytic grasp")?
                     .joints_rad;
                 let set = GraspSet::one_candidate(&goal, Header::now(1, source::LAUNCHER));
