@@ -169,6 +169,26 @@ fn rearm_without_fresh_state_is_refused() {
         rig.cycle_with(&state, &sense, None, Some(&rearm())).state,
         ExecutorState::Fault
     );
+    // Refused, counted and said why, in cycles.
+    let status = rig.status();
+    assert_eq!(status.rejected_operator_commands, 1);
+    let reason = status.last_rejection;
+    assert_eq!(reason.code(), ReasonCode::RearmRefused);
+    assert_eq!(reason.value, 3.0);
+    assert!(
+        reason
+            .to_string()
+            .starts_with("rearm refused: the robot state is not fresh (3 cycles"),
+        "{reason}"
+    );
+    // Rearm while a grasp runs has nothing to re-arm from.
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    rig.cycle(None, Some(&rearm()));
+    assert_eq!(rig.executor.state(), ExecutorState::Idle);
+    let reason = rig.status().last_rejection;
+    assert_eq!(reason.code(), ReasonCode::RearmRefused);
+    assert!(reason.to_string().contains("not Idle"), "{reason}");
 }
 
 #[test]

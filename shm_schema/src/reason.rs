@@ -67,11 +67,15 @@ pub enum ReasonCode {
     CandidateFlaggedInvalid = 20,
     /// A message field held a value with no meaning (`value` = the wire value).
     Malformed = 21,
+    /// A Rearm was refused: the robot state is not fresh (`value` = cycles without a new state,
+    /// `limit` = 0, the most a Rearm accepts) or the executor has nothing to re-arm from
+    /// (`value` = NaN; `stage` says where it was).
+    RearmRefused = 22,
 }
 
 impl ReasonCode {
     /// Every code, in wire order.
-    pub const ALL: [ReasonCode; 22] = {
+    pub const ALL: [ReasonCode; 23] = {
         use ReasonCode::*;
         [
             None,
@@ -96,6 +100,7 @@ impl ReasonCode {
             LostLoadWeight,
             CandidateFlaggedInvalid,
             Malformed,
+            RearmRefused,
         ]
     };
 
@@ -298,6 +303,15 @@ impl core::fmt::Display for Reason {
             ReasonCode::Malformed => {
                 write!(f, "a message field holds {value}, which means nothing")
             }
+            ReasonCode::RearmRefused if value.is_nan() => write!(
+                f,
+                "rearm refused: only Fault, Failed or Done can be re-armed, not {stage}"
+            ),
+            ReasonCode::RearmRefused => write!(
+                f,
+                "rearm refused: the robot state is not fresh ({value:.0} cycles without a new \
+                 state; a Rearm needs {limit:.0})"
+            ),
         }?;
         if self.stage().is_some() && self.code() != ReasonCode::StageTimeout {
             write!(f, " (in {stage}, cycle {})", self.cycle)
@@ -343,6 +357,7 @@ mod tests {
                 ReasonCode::NoLoad | ReasonCode::LostLoad => &["raw"],
                 ReasonCode::NoLoadWeight | ReasonCode::LostLoadWeight => &[" N"],
                 ReasonCode::BadCount => &["candidates"],
+                ReasonCode::RearmRefused => &["cycles"],
                 _ => &[],
             }
         };

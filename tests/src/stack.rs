@@ -611,10 +611,22 @@ impl Stack {
         self.operator(OperatorCommandKind::Abort);
     }
 
-    /// Send Rearm and wait for Idle.
+    /// Send Rearm and wait for Idle, pressing again every 0.2 s as an operator would: a Rearm
+    /// in a cycle without a new robot state is refused (and reported as such).
     pub fn rearm_and_wait(&mut self) {
-        self.rearm();
-        self.wait_state(ExecutorState::Idle, 5.0);
+        let started = Instant::now();
+        while started.elapsed() < Duration::from_secs(5) {
+            self.rearm();
+            let pressed = Instant::now();
+            while pressed.elapsed() < Duration::from_millis(200) {
+                self.poll();
+                if self.state() == ExecutorState::Idle {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        self.wait_state(ExecutorState::Idle, 0.1);
     }
 
     /// Send a fault to the simulator (applied from its next period on).

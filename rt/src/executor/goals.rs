@@ -129,8 +129,26 @@ impl Executor {
                     // Idle settles onto where the robot is now, one bounded step at a time.
                     self.idle_target_rad = self.envelope.initial(&self.measured_rad);
                     self.enter(ExecutorState::Idle);
-                } else if !rearmable {
+                } else {
+                    // Refused, and said so: the operator sees why and presses again.
                     self.rejected_operator_commands += 1;
+                    let stale_for = if rearmable {
+                        f64::from(
+                            self.joint_stream
+                                .cycles_without_new
+                                .max(self.sense_stream.cycles_without_new),
+                        )
+                    } else {
+                        f64::NAN
+                    };
+                    self.last_rejection = Reason::new(
+                        ReasonCode::RearmRefused,
+                        Reason::NO_JOINT,
+                        stale_for,
+                        0.0,
+                        self.cycle,
+                    )
+                    .in_stage(self.state);
                 }
             }
             None => {
