@@ -43,27 +43,40 @@ fn unique_names(test: &str) -> ServiceNames {
 
 #[test]
 fn deadlines_stay_on_the_absolute_grid_despite_late_work() {
+    const WAKES: u64 = 20;
     let first = monotonic_now_ns() + PERIOD_NS;
     let mut timer = PeriodicTimer::starting_at(first, PERIOD);
-    for k in 0..20u64 {
+    // Deadlines the timer skipped so far because a wake-up came a period or more late (a VM
+    // stall): each wake is checked, a skip only moves the grid point it must land on.
+    let mut skipped = 0u64;
+    for k in 0..WAKES {
         let wake = timer.wait_next();
         assert_eq!(
             wake.deadline_ns,
-            first + k * PERIOD_NS,
-            "wake {k} is on the grid"
+            first + (k + skipped) * PERIOD_NS,
+            "wake {k} is on the grid ({skipped} deadlines skipped before it)"
         );
-        assert!(wake.woke_ns >= wake.deadline_ns, "never early");
+        assert!(wake.woke_ns >= wake.deadline_ns, "wake {k} is never early");
         assert_eq!(
             wake.lateness_ns,
             wake.woke_ns as i64 - wake.deadline_ns as i64
         );
-        if wake.missed_periods > 0 {
-            // A loaded machine: skipping is allowed, drifting is not; re-anchor the check.
-            return;
-        }
+        assert_eq!(
+            wake.missed_periods,
+            (wake.woke_ns - wake.deadline_ns) / PERIOD_NS,
+            "wake {k}: every whole period of lateness is a skipped deadline"
+        );
+        skipped += wake.missed_periods;
         // Work taking part of a period must not push the next deadline.
         sleep_for(Duration::from_millis(2));
     }
+    println!("{WAKES} wakes checked, {skipped} deadlines skipped by the timer");
+    // Served and skipped deadlines add up to every grid point: none lost, none served twice.
+    assert_eq!(
+        timer.next_deadline_ns(),
+        first + (WAKES + skipped) * PERIOD_NS,
+        "{WAKES} wakes and {skipped} skipped deadlines"
+    );
 }
 
 #[test]
@@ -76,9 +89,11 @@ fn an_overrun_skips_the_missed_deadlines_and_counts_them() {
     // Stall for 3.4 periods, as a VM stall or a long cycle would.
     sleep_for(Duration::from_micros(17_000));
     let late = timer.wait_next();
+    // The deadline after the first wake's own (if a real stall made the first wake late, the
+    // deadlines it skipped come in between).
     assert_eq!(
         late.deadline_ns,
-        first.deadline_ns + PERIOD_NS,
+        first.deadline_ns + (first.missed_periods + 1) * PERIOD_NS,
         "served the next deadline"
     );
     let late_ns = late.woke_ns - late.deadline_ns;
@@ -498,12 +513,29 @@ impl Child {
             .is_some_and(|child| matches!(child.try_wait(), Ok(Some(_))))
     }
 
-    fn finish(mut self) -> std::process::Output {
-        self.0
-            .take()
-            .expect("running")
-            .wait_with_output()
-            .expect("bdg-rt ends")
+    /// Wait for the exit (killing it and failing after `limit`); its status and stdout. The
+    /// stdout is one summary line, far below what a pipe holds, so it is read after the exit.
+    fn finish(mut self, limit: Duration) -> (std::process::ExitStatus, String) {
+        use std::io::Read;
+        let mut child = self.0.take().expect("running");
+        let started = std::time::Instant::now();
+        let status = loop {
+            if let Some(status) = child.try_wait().expect("wait for bdg-rt") {
+                break status;
+            }
+            if started.elapsed() > limit {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("bdg-rt did not exit within {limit:?}");
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        };
+        let mut stdout = String::new();
+        if let Some(mut pipe) = child.stdout.take() {
+            pipe.read_to_string(&mut stdout)
+                .expect("read bdg-rt's stdout");
+        }
+        (status, stdout)
     }
 }
 
@@ -548,9 +580,11 @@ fn bdg_rt_answers_every_lock_step_state_and_exits_after_max_cycles() {
     // Hand-shakes until bdg-rt has run its 30 cycles. A state published before bdg-rt's
     // subscribers exist, or a notification before its listener does, is lost (no history),
     // so an unanswered step is simply published and notified again, as the simulator does.
+    // Every command bdg-rt publishes is read (not only the newest) and must answer the state
+    // in flight; a re-published state may be answered twice, and that is counted.
     let started = std::time::Instant::now();
-    let mut command = JointCommand::zeroed();
-    let mut answered = 0;
+    let mut answered = 0u64;
+    let mut commands_seen = 0u64;
     'steps: for seq in 1..=40u64 {
         loop {
             if child.has_exited() {
@@ -564,30 +598,56 @@ fn bdg_rt_answers_every_lock_step_state_and_exits_after_max_cycles() {
                 .expect("publish");
             let listeners = state_ready.notify().expect("notify");
             let wait = Duration::from_millis(if listeners == 0 { 10 } else { 500 });
-            if command_ready.wait_timeout(wait).expect("wait") > 0
-                && commands.latest_into(&mut command).expect("receive")
-            {
+            let notified = command_ready.wait_timeout(wait).expect("wait") > 0;
+            let mut answered_this = false;
+            while let Some(command) = commands.raw().receive().expect("receive") {
+                let command = *command.payload();
+                commands_seen += 1;
+                assert_eq!(
+                    command.header.seq, commands_seen,
+                    "bdg-rt's commands arrive one by one, none lost"
+                );
+                assert_eq!(command.state_seq, seq, "the answer is for this state");
+                assert_eq!(command.header.source, source::EXECUTOR);
+                answered_this = true;
+            }
+            if notified && answered_this {
                 break;
             }
             assert!(
                 started.elapsed() < Duration::from_secs(30),
-                "bdg-rt never answered"
+                "bdg-rt never answered state {seq}"
             );
         }
-        assert_eq!(command.state_seq, seq, "the answer is for this state");
-        assert_eq!(command.header.source, source::EXECUTOR);
         answered += 1;
     }
-    let output = child.finish();
+    let (status, stdout) = child.finish(Duration::from_secs(20));
     let _ = std::fs::remove_file(&config);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{stdout}");
-    // Every cycle but those before the first state arrived answered its state.
-    assert!(
-        (25..=30).contains(&answered),
-        "{answered} answers: {stdout}"
-    );
+    assert!(status.success(), "{stdout}");
     assert!(stdout.contains("max cycles: 30 cycles"), "{stdout}");
+    // bdg-rt's own count of the commands it published: the test saw every one of them.
+    let published: u64 = stdout
+        .split(" commands,")
+        .next()
+        .and_then(|head| head.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no command count in {stdout:?}"));
+    assert_eq!(commands_seen, published, "{stdout}");
+    // The 30 cycles: one command each once a state had arrived (each answering the state in
+    // flight, states 1..=answered in order), none before. Only the start-up hand-shakes may
+    // have run a cycle on a lost state.
+    let without_state = 30 - published;
+    println!(
+        "30 cycles: {published} commands answering {answered} states, {without_state} cycles before a state"
+    );
+    assert!(
+        without_state <= 5,
+        "{without_state} cycles without a state: {stdout}"
+    );
+    assert!(
+        answered <= published && answered + 5 >= published,
+        "{answered} states answered by {published} commands"
+    );
 }
 
 #[test]
@@ -617,10 +677,9 @@ fn bdg_rt_leaves_its_loop_on_sigterm_and_exits_cleanly() {
         unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) },
         0
     );
-    let output = child.finish();
+    let (status, stdout) = child.finish(Duration::from_secs(20));
     let _ = std::fs::remove_file(&config);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(output.status.success(), "{stdout}");
+    assert!(status.success(), "{stdout}");
     assert!(stdout.starts_with("bdg-rt: stopped: "), "{stdout}");
     assert_eq!(stdout.lines().count(), 1, "one line: {stdout}");
 }
