@@ -4,8 +4,11 @@
 //! (goals, re-arm, simulator faults, kill and restart); [`reliability`], the rows of the README's
 //! reliability table the fault tests write.
 
+use std::io::Read;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 pub mod reliability;
@@ -21,7 +24,27 @@ pub fn repo_root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
-/// Path of a workspace binary in the same target profile as this test.
+/// The profile this test was built in: `release` or `debug`.
+pub fn profile() -> &'static str {
+    if cfg!(debug_assertions) {
+        "debug"
+    } else {
+        "release"
+    }
+}
+
+/// The command that builds the binaries of this test's profile.
+fn build_command() -> &'static str {
+    if cfg!(debug_assertions) {
+        "cargo build --workspace"
+    } else {
+        "cargo build --release --workspace"
+    }
+}
+
+/// Path of a workspace binary in the same target profile as this test (a debug test runs the
+/// debug binaries, a release test the release ones: never a stale build of the other profile).
+/// Panics with the command to run when it was not built.
 pub fn binary(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap_or_default();
     // target/<profile>/deps/<test> → target/<profile>/<name>
@@ -33,30 +56,192 @@ pub fn binary(name: &str) -> PathBuf {
     let path = profile_dir.join(name);
     assert!(
         path.exists(),
-        "{} is missing: run `cargo build --release --workspace` before the tests",
-        path.display()
+        "{} is missing: this {} test starts the workspace binaries of its own profile; run `{}` \
+         first, or use the README's `cargo build --release --workspace && cargo test --release \
+         --workspace`",
+        path.display(),
+        profile(),
+        build_command()
     );
     path
 }
 
-/// Run `command` to completion, killing it after `limit`. Returns its output, or None on timeout.
-pub fn run_with_deadline(command: &mut Command, limit: Duration) -> Option<Output> {
+/// Fail at once, with the command to run instead, when this test was built without
+/// optimisation: the physics and perception tests take minutes per case in a debug build.
+pub fn require_release(test: &str) {
+    assert!(
+        !cfg!(debug_assertions),
+        "{test} needs an optimised build (physics and rendering take minutes per case in debug): \
+         run `cargo build --release --workspace && cargo test --release -p bdg_tests`"
+    );
+}
+
+/// How a [`run_with_deadline`] ended when the child did not finish in time.
+#[derive(Debug)]
+pub struct TimedOut {
+    /// The limit that was passed.
+    pub limit: Duration,
+    /// What the child wrote to stdout before it was stopped.
+    pub stdout: Vec<u8>,
+    /// What the child wrote to stderr before it was stopped.
+    pub stderr: Vec<u8>,
+}
+
+impl std::fmt::Display for TimedOut {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "still running after {:?}; its process group was ended. stdout:\n{}\nstderr:\n{}",
+            self.limit,
+            String::from_utf8_lossy(&self.stdout),
+            String::from_utf8_lossy(&self.stderr)
+        )
+    }
+}
+
+/// Grace between SIGTERM to a timed-out process group and SIGKILL.
+const TERM_GRACE: Duration = Duration::from_secs(3);
+
+/// Run `command` to completion, reading its stdout and stderr while it runs (a child writing
+/// more than a pipe holds never blocks). The child leads a process group of its own; if it is
+/// still running after `limit`, the whole group (the child and whatever it started, e.g. `bdg`'s
+/// `bdg-sim` and `bdg-rt`) gets SIGTERM, then SIGKILL after a short grace, and every member is
+/// reaped before this returns.
+pub fn run_with_deadline(command: &mut Command, limit: Duration) -> Result<Output, TimedOut> {
+    // A grandchild whose parent dies first is re-parented to us rather than to init, so this
+    // process can reap it and know the group is gone (init here need not reap promptly).
+    become_subreaper();
     let mut child = command
+        .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
+        .process_group(0)
         .spawn()
-        .expect("the binary starts");
+        .unwrap_or_else(|error| panic!("{command:?} does not start: {error}"));
+    let stdout = read_in_background(child.stdout.take());
+    let stderr = read_in_background(child.stderr.take());
     let started = Instant::now();
-    loop {
+    let status = loop {
         match child.try_wait() {
-            Ok(Some(_)) => return child.wait_with_output().ok(),
-            Ok(None) if started.elapsed() > limit => {
-                let _ = child.kill();
-                let _ = child.wait();
-                return None;
+            Ok(Some(status)) => break Some(status),
+            Ok(None) if started.elapsed() > limit => break None,
+            Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+            Err(error) => panic!("cannot wait for {command:?}: {error}"),
+        }
+    };
+    match status {
+        Some(status) => {
+            // The child is gone; anything it left in its group must not outlive the test.
+            if process_group_alive(child.id()) {
+                eprintln!(
+                    "bdg_tests: {command:?} exited leaving processes in its group: ending them"
+                );
+                end_process_group(child.id(), None);
             }
-            Ok(None) => std::thread::sleep(Duration::from_millis(50)),
-            Err(_) => return None,
+            Ok(Output {
+                status,
+                stdout: collect(stdout),
+                stderr: collect(stderr),
+            })
+        }
+        None => {
+            end_process_group(child.id(), Some(&mut child));
+            Err(TimedOut {
+                limit,
+                stdout: collect(stdout),
+                stderr: collect(stderr),
+            })
+        }
+    }
+}
+
+fn become_subreaper() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // SAFETY: prctl(2) with an integer argument; affects only this process.
+        let rc = unsafe { libc::prctl(libc::PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) };
+        if rc != 0 {
+            eprintln!(
+                "bdg_tests: PR_SET_CHILD_SUBREAPER failed ({}): orphaned grandchildren are left to init",
+                std::io::Error::last_os_error()
+            );
+        }
+    });
+}
+
+/// A thread reading `pipe` to its end; its bytes come back on the channel.
+fn read_in_background<R: Read + Send + 'static>(pipe: Option<R>) -> mpsc::Receiver<Vec<u8>> {
+    let (sender, receiver) = mpsc::channel();
+    if let Some(mut pipe) = pipe {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            let _ = pipe.read_to_end(&mut bytes);
+            let _ = sender.send(bytes);
+        });
+    }
+    receiver
+}
+
+/// The bytes a reader thread collected; empty if the pipe is still held open after the group
+/// ended (a process that left the group), rather than hanging the test.
+fn collect(receiver: mpsc::Receiver<Vec<u8>>) -> Vec<u8> {
+    receiver
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap_or_default()
+}
+
+/// Whether any process of group `pgid` exists (zombies included).
+pub fn process_group_alive(pgid: u32) -> bool {
+    // SAFETY: kill(2) with signal 0 only checks for existence.
+    let rc = unsafe { libc::kill(-(pgid as libc::pid_t), 0) };
+    rc == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+}
+
+/// SIGTERM to group `pgid`, SIGKILL to what is left after [`TERM_GRACE`], reaping the group's
+/// leader (`leader`, when not yet reaped) and every other member re-parented to us.
+fn end_process_group(pgid: u32, mut leader: Option<&mut Child>) {
+    let group = -(pgid as libc::pid_t);
+    if !process_group_alive(pgid) {
+        return;
+    }
+    // SAFETY: kill(2) of a process group this function's caller created.
+    unsafe { libc::kill(group, libc::SIGTERM) };
+    let term_deadline = Instant::now() + TERM_GRACE;
+    let mut killed = false;
+    let hard_deadline = term_deadline + Duration::from_secs(10);
+    loop {
+        // The leader through std (so its Child is not left unreaped), then everyone else.
+        let leader_gone = match leader.as_mut() {
+            Some(child) => !matches!(child.try_wait(), Ok(None)),
+            None => true,
+        };
+        if leader_gone {
+            reap_group(group);
+        }
+        if !process_group_alive(pgid) {
+            return;
+        }
+        if !killed && Instant::now() > term_deadline {
+            // SAFETY: as above.
+            unsafe { libc::kill(group, libc::SIGKILL) };
+            killed = true;
+        }
+        assert!(
+            Instant::now() < hard_deadline,
+            "process group {pgid} survived SIGKILL for 10 s (a member not re-parented to us?)"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Reap every exited child of ours in process group `group` (negative pgid).
+fn reap_group(group: libc::pid_t) {
+    loop {
+        let mut status = 0;
+        // SAFETY: waitpid(2) on our own children of one process group, non-blocking.
+        let pid = unsafe { libc::waitpid(group, &mut status, libc::WNOHANG) };
+        if pid <= 0 {
+            return;
         }
     }
 }
@@ -64,4 +249,58 @@ pub fn run_with_deadline(command: &mut Command, limit: Duration) -> Option<Outpu
 /// A service prefix unique to this test process and `tag`.
 pub fn unique_prefix(tag: &str) -> String {
     format!("bdg-test-{}-{tag}", std::process::id())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_child_printing_more_than_a_pipe_holds_finishes_with_all_its_output() {
+        // 1 MiB on stdout and 256 KiB on stderr: far beyond the 64 KiB a pipe buffers, so a
+        // harness that reads only after exit would never see this child exit.
+        let mut command = Command::new("sh");
+        command.args([
+            "-c",
+            "head -c 1048576 /dev/zero | tr '\\0' a; head -c 262144 /dev/zero | tr '\\0' b >&2",
+        ]);
+        let output = run_with_deadline(&mut command, Duration::from_secs(60))
+            .unwrap_or_else(|timed_out| panic!("{timed_out}"));
+        assert!(output.status.success());
+        assert_eq!(output.stdout.len(), 1 << 20);
+        assert!(output.stdout.iter().all(|&b| b == b'a'));
+        assert_eq!(output.stderr.len(), 1 << 18);
+        assert!(output.stderr.iter().all(|&b| b == b'b'));
+    }
+
+    #[test]
+    fn a_timed_out_child_and_everything_it_started_are_ended_and_reaped() {
+        // The background sleep is a grandchild: killing only `sh` would leave it running. The
+        // leader prints its pid (= the group's id) and the grandchild's.
+        let mut command = Command::new("sh");
+        command.args(["-c", "sleep 1000 & echo $$ $!; sleep 1000; echo never"]);
+        let started = Instant::now();
+        let timed_out = run_with_deadline(&mut command, Duration::from_millis(500))
+            .expect_err("sleep 1000 does not finish in 0.5 s");
+        assert!(started.elapsed() < Duration::from_secs(20));
+        let printed = String::from_utf8_lossy(&timed_out.stdout).into_owned();
+        let pids: Vec<libc::pid_t> = printed
+            .split_whitespace()
+            .map(|pid| pid.parse().expect("a pid"))
+            .collect();
+        let &[pgid, grandchild] = pids.as_slice() else {
+            panic!("expected the leader's and the grandchild's pid, got {printed:?}");
+        };
+        let gone = |target: libc::pid_t| {
+            // SAFETY: kill(2) with signal 0 only checks for existence.
+            let rc = unsafe { libc::kill(target, 0) };
+            (rc, std::io::Error::last_os_error().raw_os_error()) == (-1, Some(libc::ESRCH))
+        };
+        assert!(
+            gone(grandchild),
+            "the background sleep {grandchild} is still there"
+        );
+        assert!(gone(-pgid), "process group {pgid} still has a member");
+        assert!(!process_group_alive(pgid as u32));
+    }
 }
