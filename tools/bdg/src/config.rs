@@ -1,11 +1,25 @@
 //! The launch configuration: one TOML for the whole stack. `[launch]` is the launcher's
-//! (core pinning of each process); `[rt]` and `[executor]` are handed to `bdg-rt` unchanged.
+//! (core pinning of each process); `[rt]` and `[executor]` are handed to `bdg-rt` unchanged;
+//! `[perception]` to `bdg-perception`. The shipped `config/bdg.toml` is built into the binary,
+//! so `bdg` runs from any directory; the children get the effective configuration as files in
+//! the run's own directory, never a path relative to where `bdg` was started.
+//!
+//! Every input the launcher reads (this file, a scene) is checked before any process starts,
+//! and a bad one is reported in one line naming the file, the field and the rule.
 
+use std::ops::Range;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::{anyhow, Context, Result};
 use bdg_rt::executor::ExecutorConfig;
+use bdg_sim::{SceneConfig, SimError};
 use serde::{Deserialize, Serialize};
+
+/// `config/bdg.toml` as shipped, the configuration when no `--config` is given.
+pub const SHIPPED_CONFIG_TOML: &str = include_str!("../../../config/bdg.toml");
+
+/// How the launcher names the built-in configuration in its messages.
+pub const SHIPPED_CONFIG_NAME: &str = "built-in (config/bdg.toml as shipped)";
 
 /// Where each process runs.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, Serialize)]
@@ -29,23 +43,36 @@ pub struct StackConfig {
     pub rt: toml::Table,
     /// Executor parameters, checked here and passed through.
     pub executor: ExecutorConfig,
-    /// Perception parameters, checked here; bdg-perception reads the same file.
+    /// Perception parameters, checked here and handed to bdg-perception.
     pub perception: bdg_perception::PerceptionConfig,
 }
 
 impl StackConfig {
-    /// Read and check a config file.
-    pub fn load(path: &Path) -> Result<Self> {
+    /// Read and check `path`, or the shipped configuration when `path` is None. Returns the
+    /// configuration and the name to report it by.
+    pub fn load(path: Option<&Path>) -> Result<(Self, String)> {
+        let Some(path) = path else {
+            let config = Self::parse_named(SHIPPED_CONFIG_TOML, SHIPPED_CONFIG_NAME)?;
+            return Ok((config, SHIPPED_CONFIG_NAME.to_string()));
+        };
+        let name = path.display().to_string();
         let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
-        Self::parse(&text).with_context(|| format!("in config {}", path.display()))
+            .map_err(|error| anyhow!("config {name}: cannot read it: {error}"))?;
+        Ok((Self::parse_named(&text, &name)?, name))
     }
 
-    /// Parse and check config text.
-    pub fn parse(text: &str) -> Result<Self> {
-        let config: StackConfig = toml::from_str(text).context("malformed config")?;
-        config.executor.validate()?;
-        config.perception.validate()?;
+    /// Parse and check config text; errors are one line naming `name`, the field and the rule.
+    pub fn parse_named(text: &str, name: &str) -> Result<Self> {
+        let config: StackConfig = toml::from_str(text)
+            .map_err(|error| anyhow!("config {name}: {}", toml_error_line(text, &error)))?;
+        config
+            .executor
+            .validate()
+            .map_err(|error| anyhow!("config {name}: {error}"))?;
+        config
+            .perception
+            .validate()
+            .map_err(|error| anyhow!("config {name}: [perception] {error}"))?;
         Ok(config)
     }
 
@@ -58,6 +85,80 @@ impl StackConfig {
         table.insert("executor".into(), executor);
         toml::to_string(&table).context("cannot write the bdg-rt config")
     }
+
+    /// The TOML handed to bdg-perception: `[perception]`.
+    pub fn perception_toml(&self) -> Result<String> {
+        let mut table = toml::Table::new();
+        let perception = toml::Value::try_from(&self.perception)
+            .context("cannot write the perception config")?;
+        table.insert("perception".into(), perception);
+        toml::to_string(&table).context("cannot write the bdg-perception config")
+    }
+}
+
+/// Read and check a scene file before the simulator is started with it (bdg-sim would check it
+/// too, but only after the stack is up, and with a backtrace instead of one line).
+pub fn check_scene(path: &Path) -> Result<SceneConfig> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|error| anyhow!("scene {name}: cannot read it: {error}"))?;
+    SceneConfig::from_toml_str(&text).map_err(|error| match error {
+        SimError::ParseScene { source, .. } => {
+            anyhow!("scene {name}: {}", toml_error_line(&text, &source))
+        }
+        other => anyhow!("scene {name}: {other}"),
+    })
+}
+
+/// A TOML error as one line: the key (with its table) or table header where it happened, its
+/// line and column, and what is wrong, e.g. `executor.hold_s (line 3, column 10): invalid type:
+/// string "two", expected f64`.
+pub fn toml_error_line(text: &str, error: &toml::de::Error) -> String {
+    let what = one_line(error.message());
+    match error.span() {
+        Some(span) => format!("{}: {what}", locate(text, span)),
+        None => what,
+    }
+}
+
+fn one_line(message: &str) -> String {
+    message.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// `table.key (line L, column C)` for the start of `span`.
+fn locate(text: &str, span: Range<usize>) -> String {
+    let at = span.start.min(text.len());
+    let at = (0..=at)
+        .rev()
+        .find(|&i| text.is_char_boundary(i))
+        .unwrap_or(0);
+    let line_start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let line_number = text[..at].matches('\n').count() + 1;
+    let column = text[line_start..at].chars().count() + 1;
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    // The innermost table header above the error (or on its line).
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|header| header.trim_matches(|c| c == '[' || c == ']').trim());
+    let field = if line.starts_with('[') {
+        format!("table {line}")
+    } else {
+        let key = line
+            .split_once('=')
+            .map_or(line, |(key, _)| key)
+            .trim()
+            .trim_matches('"');
+        match table {
+            Some(table) if !key.is_empty() => format!("{table}.{key}"),
+            Some(table) => format!("[{table}]"),
+            None if key.is_empty() => "top level".to_string(),
+            None => key.to_string(),
+        }
+    };
+    format!("{field} (line {line_number}, column {column})")
 }
 
 #[cfg(test)]
@@ -65,10 +166,42 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_shipped_config_parses() {
-        let text = include_str!("../../../config/bdg.toml");
-        let config = StackConfig::parse(text).expect("shipped config is valid");
+    fn the_shipped_config_is_the_default_and_parses() {
+        let (config, name) = StackConfig::load(None).expect("shipped config is valid");
+        assert_eq!(name, SHIPPED_CONFIG_NAME);
         assert_eq!(config.executor.contact_force_n, 2.9);
+        assert_eq!(config.launch.rt_core, Some(1));
+    }
+
+    #[test]
+    fn toml_errors_are_one_line_naming_the_field_line_and_rule() {
+        let text = "[launch]\nsim_core = 0\n\n[executor]\nhold_s = \"two\"\n";
+        let error = StackConfig::parse_named(text, "my.toml").expect_err("bad type");
+        let line = error.to_string();
+        assert!(!line.contains('\n'), "{line}");
+        assert!(
+            line.starts_with("config my.toml: executor.hold_s (line 5, column 10): "),
+            "{line}"
+        );
+        assert!(line.contains("expected f64"), "{line}");
+
+        let error =
+            StackConfig::parse_named("[executor\nhold_s = 2.0\n", "x.toml").expect_err("syntax");
+        let line = error.to_string();
+        assert!(!line.contains('\n'), "{line}");
+        assert!(
+            line.starts_with("config x.toml: table [executor (line 1, column "),
+            "{line}"
+        );
+
+        let error = StackConfig::parse_named("[launch]\nsim_cores = 1\n", "y.toml")
+            .expect_err("unknown field");
+        let line = error.to_string();
+        assert!(
+            line.starts_with("config y.toml: launch.sim_cores (line 2, column 1): "),
+            "{line}"
+        );
+        assert!(line.contains("unknown field"), "{line}");
     }
 
     #[test]
@@ -77,16 +210,22 @@ mod tests {
         config.executor.stages.squeeze = false;
         config.executor.hold_s = 3.0;
         let text = config.rt_toml().expect("writes");
-        let back = StackConfig::parse(&text).expect("reads back");
+        let back = StackConfig::parse_named(&text, "round trip").expect("reads back");
         assert_eq!(back.executor, config.executor);
     }
 
     #[test]
     fn malformed_config_is_a_clear_error() {
-        let error = StackConfig::parse("[executor]\nhold_s = \"two\"\n").expect_err("bad type");
+        let error = StackConfig::parse_named("[executor]\nhold_s = \"two\"\n", "t.toml")
+            .expect_err("bad type");
         assert!(format!("{error:#}").contains("hold_s"), "{error:#}");
-        let error = StackConfig::parse("[executor]\nhold_s = -1.0\n").expect_err("negative");
+        let error = StackConfig::parse_named("[executor]\nhold_s = -1.0\n", "t.toml")
+            .expect_err("negative");
+        assert!(
+            format!("{error:#}").contains("executor config hold_s"),
+            "{error:#}"
+        );
         assert!(format!("{error:#}").contains("hold_s"), "{error:#}");
-        assert!(StackConfig::parse("[launch]\nsim_cores = 1\n").is_err());
+        assert!(StackConfig::parse_named("[launch]\nsim_cores = 1\n", "t.toml").is_err());
     }
 }

@@ -15,7 +15,7 @@ use shm_schema::{
     ObjectTruth, ServiceNames, Zeroable,
 };
 
-use crate::config::StackConfig;
+use crate::config::{check_scene, StackConfig};
 use crate::supervisor::Supervisor;
 use crate::trial::{Criterion, Judge};
 use crate::DemoArgs;
@@ -59,9 +59,13 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
              (the learned perception + DDPM pipeline is not built yet)"
         );
     }
-    let mut config = StackConfig::load(&args.config)?;
+    // Every input is checked before any process starts: a bad one is one line, exit 2.
+    let (mut config, config_name) = StackConfig::load(args.config.as_deref())?;
     apply_disabled(&mut config, &args.disable)?;
     config.executor.validate()?;
+    if let Some(scene) = &args.scene {
+        check_scene(scene)?;
+    }
     let pid = std::process::id();
     let prefix = args
         .prefix
@@ -75,6 +79,10 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     let rt_config: PathBuf = run_dir.join("rt.toml");
     std::fs::write(&rt_config, config.rt_toml()?)
         .with_context(|| format!("cannot write {}", rt_config.display()))?;
+    // bdg-perception reads the same effective configuration, from the run directory.
+    let perception_config: PathBuf = run_dir.join("perception.toml");
+    std::fs::write(&perception_config, config.perception_toml()?)
+        .with_context(|| format!("cannot write {}", perception_config.display()))?;
 
     let interrupted = Arc::new(AtomicBool::new(false));
     {
@@ -120,6 +128,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     } else {
         "real time"
     };
+    println!("bdg demo: configuration: {config_name}");
     println!("bdg demo: starting bdg-sim and bdg-rt ({mode}, services under '{prefix}')");
     supervisor.spawn("bdg-sim", &sim_args)?;
     supervisor.spawn("bdg-rt", &rt_args)?;
@@ -128,7 +137,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
             "--prefix".to_string(),
             prefix.clone(),
             "--config".to_string(),
-            args.config.display().to_string(),
+            perception_config.display().to_string(),
         ];
         if let Some(core) = config.launch.perception_core {
             perception_args.extend(["--core".to_string(), core.to_string()]);

@@ -40,13 +40,15 @@ enum Commands {
 /// Options of `bdg demo`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct DemoArgs {
-    /// Use the analytic grasp (palms on opposite faces at the centroid) as the goal.
+    /// Use the analytic grasp (palms flat on two opposite faces, `bdg_model::grasp`) as the goal.
     #[arg(long)]
     pub scripted: bool,
-    /// Stack configuration (launch, rt and executor sections).
-    #[arg(long, default_value = "config/bdg.toml")]
-    pub config: PathBuf,
-    /// Scene for the simulator (default: its built-in box on a table).
+    /// Stack configuration (launch, rt, executor and perception sections); default: the
+    /// repository's config/bdg.toml as shipped, built into bdg (no working directory needed).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Scene for the simulator (default: its built-in box on a table); checked before any
+    /// process starts.
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// Step simulator and executor in lock-step, faster than real time.
