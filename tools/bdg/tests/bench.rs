@@ -1,6 +1,8 @@
 //! `bdg bench --quick` end to end: the peer processes, bdg-rt (when built), cyclictest (when
-//! installed), the report and both figures. Behaviour only: no latency figure is asserted (CI
-//! runs on a VM that stalls for tens of milliseconds).
+//! installed: `apt-get install rt-tests`; `.ci/run` installs it and sets
+//! `BDG_REQUIRE_CYCLICTEST=1`, which makes its absence a failure), the report and both figures.
+//! Behaviour only: no latency figure is asserted (CI runs on a VM that stalls for tens of
+//! milliseconds).
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -15,8 +17,46 @@ const SECTIONS: [&str; 6] = [
     "## Reproduce",
 ];
 
+/// Whether the cyclictest column must be there: cyclictest is installed (found as the bench
+/// finds it), or CI demands it. Without it the test says so loudly and checks the rest.
+fn cyclictest_expected() -> bool {
+    let found = bdg_benches::lateness::find_program("cyclictest");
+    let required = std::env::var_os("BDG_REQUIRE_CYCLICTEST").is_some_and(|v| v == "1");
+    match (&found, required) {
+        (Some(path), _) => {
+            println!("cyclictest: {} (its column is checked)", path.display());
+            true
+        }
+        (None, true) => panic!(
+            "BDG_REQUIRE_CYCLICTEST=1 but cyclictest is not installed: apt-get install rt-tests"
+        ),
+        (None, false) => {
+            eprintln!(
+                "NOTICE: cyclictest is not installed (Debian package rt-tests): the bench's \
+                 cyclictest column is NOT checked by this run"
+            );
+            false
+        }
+    }
+}
+
+/// Cells of the report's table rows that start with `| {load} | {source} |`.
+fn row_cells<'a>(report: &'a str, load: &str, source: &str) -> Option<Vec<&'a str>> {
+    let start = format!("| {load} | {source} |");
+    report
+        .lines()
+        .find(|line| line.starts_with(&start))
+        .map(|line| {
+            line.trim_matches('|')
+                .split('|')
+                .map(str::trim)
+                .collect::<Vec<_>>()
+        })
+}
+
 #[test]
 fn quick_bench_writes_a_report_with_every_section_and_both_figures() {
+    let with_cyclictest = cyclictest_expected();
     let out = std::env::temp_dir().join(format!("bdg-bench-quick-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).expect("output folder");
@@ -67,6 +107,26 @@ fn quick_bench_writes_a_report_with_every_section_and_both_figures() {
         "| Idle |",
     ] {
         assert!(report.contains(needle), "report lacks {needle:?}\n{report}");
+    }
+    if with_cyclictest {
+        for load in ["idle", "hog"] {
+            let cells = row_cells(&report, load, "cyclictest")
+                .unwrap_or_else(|| panic!("no {load} cyclictest row\n{report}"));
+            let samples: u64 = cells[2].parse().unwrap_or(0);
+            assert!(
+                samples > 0,
+                "{load} cyclictest row has no samples: {cells:?}"
+            );
+            let ratio = report
+                .lines()
+                .skip_while(|line| !line.starts_with("Ratio bdg-rt / cyclictest"))
+                .find(|line| line.starts_with(&format!("| {load} |")))
+                .unwrap_or_else(|| panic!("no {load} ratio row\n{report}"));
+            assert!(
+                ratio.contains('×') && !ratio.contains('—'),
+                "the {load} ratio has numbers: {ratio}"
+            );
+        }
     }
     for figure in ["latency.png", "lateness.png"] {
         let bytes = std::fs::read(out.join(figure)).unwrap_or_else(|_| panic!("{figure} written"));
