@@ -24,28 +24,39 @@ pub fn repo_root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
-/// The profile this test was built in: `release` or `debug`.
-pub fn profile() -> &'static str {
-    if cfg!(debug_assertions) {
-        "debug"
-    } else {
-        "release"
+/// The name of this test binary (`demo` for `target/release/deps/demo-0123abcd`).
+fn test_name() -> String {
+    let exe = std::env::current_exe().unwrap_or_default();
+    let stem = exe
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    match stem.rsplit_once('-') {
+        Some((name, hash)) if hash.chars().all(|c| c.is_ascii_hexdigit()) => name.to_string(),
+        _ => stem,
     }
 }
 
-/// The command that builds the binaries of this test's profile.
-fn build_command() -> &'static str {
+/// Fail at once, in one line naming the command to run instead, when this test was built
+/// without optimisation (`cargo test` without `--release`): unoptimised, the stack's processes
+/// run far below real time (a lock-step demo does not finish in 120 s, a wall-clock one faults
+/// on stale state), so such a run could only fail for the wrong reason or time out.
+pub fn require_release(what: &str) {
     if cfg!(debug_assertions) {
-        "cargo build --workspace"
-    } else {
-        "cargo build --release --workspace"
+        panic!(
+            "{what} needs an optimised build: run `cargo build --release --workspace && cargo \
+             test --release -p bdg_tests --test {}`",
+            test_name()
+        );
     }
 }
 
-/// Path of a workspace binary in the same target profile as this test (a debug test runs the
-/// debug binaries, a release test the release ones: never a stale build of the other profile).
-/// Panics with the command to run when it was not built.
+/// Path of a workspace binary in this test's target profile (never a stale build of another
+/// profile). The processes of the stack only keep real time optimised, so a debug test stops
+/// here with [`require_release`]'s one line; a release test whose binaries were not built
+/// names the build command.
 pub fn binary(name: &str) -> PathBuf {
+    require_release(&format!("this test starts {name}, which"));
     let exe = std::env::current_exe().unwrap_or_default();
     // target/<profile>/deps/<test> → target/<profile>/<name>
     let profile_dir = exe
@@ -56,24 +67,12 @@ pub fn binary(name: &str) -> PathBuf {
     let path = profile_dir.join(name);
     assert!(
         path.exists(),
-        "{} is missing: this {} test starts the workspace binaries of its own profile; run `{}` \
-         first, or use the README's `cargo build --release --workspace && cargo test --release \
-         --workspace`",
-        path.display(),
-        profile(),
-        build_command()
+        "{} is missing: the integration tests start the built binaries; run `cargo build \
+         --release --workspace` first (the README's `cargo build --release --workspace && cargo \
+         test --release --workspace`)",
+        path.display()
     );
     path
-}
-
-/// Fail at once, with the command to run instead, when this test was built without
-/// optimisation: the physics and perception tests take minutes per case in a debug build.
-pub fn require_release(test: &str) {
-    assert!(
-        !cfg!(debug_assertions),
-        "{test} needs an optimised build (physics and rendering take minutes per case in debug): \
-         run `cargo build --release --workspace && cargo test --release -p bdg_tests`"
-    );
 }
 
 /// How a [`run_with_deadline`] ended when the child did not finish in time.
