@@ -5,7 +5,8 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use bdg_model::RobotModel;
 use bdg_rt::executor::{Executor, ExecutorConfig, Observation};
@@ -16,15 +17,23 @@ use shm_schema::{
     ExecutorState, GraspSet, OperatorCommand, OperatorCommandKind, DOF, JOINT_LIMITS,
 };
 
-/// Counts allocations while `COUNTING` is on.
+/// Counts allocations made on the soak's own thread while `COUNTING` is on there (not the
+/// test harness's: its "running for over 60 seconds" notice allocates, in a slow debug run).
 struct CountingAllocator;
 
-static COUNTING: AtomicBool = AtomicBool::new(false);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+fn counting() -> bool {
+    // A const-initialised Cell<bool> has no destructor: reading it never allocates.
+    COUNTING.try_with(Cell::get).unwrap_or(false)
+}
 
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: forwarded unchanged to the system allocator.
@@ -35,7 +44,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
+        if counting() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: forwarded unchanged to the system allocator.
@@ -70,7 +79,7 @@ fn a_million_cycles_of_random_goals_and_faults_stay_in_the_envelope_without_allo
     let mut set: GraspSet = grasp_set(&good_goal, 0);
     for cycle in 0..CYCLES {
         if cycle == 10_000 {
-            COUNTING.store(true, Ordering::SeqCst);
+            COUNTING.with(|on| on.set(true));
         }
         let (mut state, mut sense) = robot.state();
         match rng.random_range(0..1000) {
@@ -133,7 +142,7 @@ fn a_million_cycles_of_random_goals_and_faults_stay_in_the_envelope_without_allo
         }
         robot.follow(&out);
     }
-    COUNTING.store(false, Ordering::SeqCst);
+    COUNTING.with(|on| on.set(false));
     let allocations = ALLOCATIONS.load(Ordering::SeqCst);
     println!("{CYCLES} cycles: {done} grasps done, {faults} faults, {allocations} allocations");
     assert_eq!(allocations, 0, "the executor allocated during the soak");
