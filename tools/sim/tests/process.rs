@@ -251,6 +251,13 @@ fn without_the_camera_no_frame_is_sent() {
 
 #[test]
 fn in_real_time_frames_come_at_15_hz() {
+    if cfg!(debug_assertions) {
+        panic!(
+            "this wall-clock test needs an optimised bdg-sim (unoptimised it cannot render at 15 \
+             Hz): run `cargo build --release --workspace && cargo test --release -p bdg_sim --test \
+             process`"
+        );
+    }
     let prefix = unique_prefix("camera-rt");
     let names = ServiceNames::new(&prefix).expect("valid prefix");
     let node = open_node("sim-test-camera-rt").expect("node");
