@@ -2,12 +2,14 @@
 //! 2 kg box with the real `bdg-sim` and `bdg-rt` processes in lock-step, and without the
 //! squeeze and the finger closing the same box is not held; `bdg demo` finds its shipped
 //! configuration from any working directory; and the real-time path (both processes on the
-//! wall clock at 50 Hz, as `bdg demo --scripted` runs for a person) completes the grasp.
+//! wall clock at 50 Hz, as `bdg demo --scripted` runs for a person) completes the grasp; a
+//! SIGTERM to `bdg` alone stops its children too.
 
+use std::os::unix::process::CommandExt;
 use std::path::Path;
-use std::process::Command;
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use bdg_tests::{binary, repo_root, run_with_deadline, unique_prefix};
 
@@ -142,4 +144,92 @@ fn scripted_grasp_lifts_and_holds_the_box_in_real_time() {
     .run();
     assert!(stdout.contains("(real time,"), "{stdout}");
     assert_lifted_and_held(code, &stdout);
+}
+
+/// Pids of the running processes whose parent is `parent`.
+fn children_of(parent: u32) -> Vec<i32> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        // After "pid (comm)": state, ppid, ...
+        let fields: Vec<&str> = stat
+            .rsplit_once(')')
+            .map_or("", |(_, rest)| rest)
+            .split_whitespace()
+            .collect();
+        if fields.get(1).and_then(|v| v.parse::<u32>().ok()) == Some(parent) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+fn exists(pid: i32) -> bool {
+    // SAFETY: kill(2) with signal 0 only checks for existence.
+    unsafe { libc::kill(pid, 0) == 0 }
+}
+
+#[test]
+fn sigterm_to_bdg_alone_stops_and_reaps_its_children() {
+    let _guard = ONE_DEMO_AT_A_TIME
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    let log = std::env::temp_dir().join(format!("bdg-sigterm-{}.log", std::process::id()));
+    let file = std::fs::File::create(&log).expect("log file");
+    // Its own process group, so whatever happens the test can clean up all of it.
+    let mut bdg = Command::new(binary("bdg"))
+        .args(["demo", "--scripted", "--wall-timeout-s", "60", "--prefix"])
+        .arg(unique_prefix("sigterm"))
+        .stdin(Stdio::null())
+        .stdout(file.try_clone().expect("log file"))
+        .stderr(file)
+        .process_group(0)
+        .spawn()
+        .expect("bdg starts");
+    let pid = bdg.id();
+    let started = Instant::now();
+    let children = loop {
+        let children = children_of(pid);
+        if children.len() >= 2 {
+            break children;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "bdg started no bdg-sim and bdg-rt in 30 s"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // Let the children set up their signal handling, as a person's `kill` would.
+    std::thread::sleep(Duration::from_secs(1));
+    // SAFETY: kill(2) of our own child, bdg only (not its group).
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+    let status = loop {
+        if let Some(status) = bdg.try_wait().expect("wait for bdg") {
+            break status;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "bdg did not exit after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let left: Vec<i32> = children.iter().copied().filter(|&c| exists(c)).collect();
+    // Clean up whatever is left before asserting.
+    // SAFETY: kill(2) of the process group this test created.
+    unsafe { libc::kill(-(pid as libc::pid_t), libc::SIGKILL) };
+    let output = std::fs::read_to_string(&log).unwrap_or_default();
+    let _ = std::fs::remove_file(&log);
+    println!("{output}");
+    assert!(
+        left.is_empty(),
+        "bdg ({status}) left its children {left:?} running:\n{output}"
+    );
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "bdg stops as interrupted:\n{output}"
+    );
 }
