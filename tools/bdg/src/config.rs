@@ -121,8 +121,14 @@ pub fn toml_error_line(text: &str, error: &toml::de::Error) -> String {
     }
 }
 
+/// The message's lines joined with "; ", whitespace collapsed.
 fn one_line(message: &str) -> String {
-    message.split_whitespace().collect::<Vec<_>>().join(" ")
+    message
+        .lines()
+        .map(|line| line.split_whitespace().collect::<Vec<_>>().join(" "))
+        .filter(|line| !line.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// `table.key (line L, column C)` for the start of `span`.
@@ -193,6 +199,8 @@ mod tests {
             line.starts_with("config x.toml: table [executor (line 1, column "),
             "{line}"
         );
+        // toml's two-line message ("invalid table header" / "expected ...") kept on one line.
+        assert!(line.contains("invalid table header; expected"), "{line}");
 
         let error = StackConfig::parse_named("[launch]\nsim_cores = 1\n", "y.toml")
             .expect_err("unknown field");
