@@ -57,10 +57,12 @@ fn the_scripted_grasp_lifts_and_holds_the_object_of_every_shipped_scene_in_lock_
             .arg(&config)
             .arg("--scene")
             .arg(path);
-        let output = run_with_deadline(&mut command, Duration::from_secs(240));
-        let Some(output) = output else {
-            failures.push(format!("{stem}: no result within 240 s"));
-            continue;
+        let output = match run_with_deadline(&mut command, Duration::from_secs(240)) {
+            Ok(output) => output,
+            Err(timed_out) => {
+                failures.push(format!("{stem}: {timed_out}"));
+                continue;
+            }
         };
         let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
         let result = stdout
