@@ -46,7 +46,8 @@ const PANEL_H: i32 = 420;
 const TITLE_H: i32 = 40;
 const BINS_PER_DECADE: usize = 20;
 
-type Root<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+/// A bitmap drawing area, as [`text`] draws on.
+pub type Root<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
 /// Draw `panels` in a grid of two columns under `title` and write the PNG at `path`.
 pub fn histograms(
@@ -254,8 +255,16 @@ fn format_count(count: u64) -> String {
     }
 }
 
-/// Draw `s` with its top-left corner at (x, y), each font pixel `scale`×`scale`.
-fn text(root: &Root, x: i32, y: i32, s: &str, color: RGBColor, scale: i32) -> Result<(), String> {
+/// Draw `s` with its top-left corner at (x, y), each font pixel `scale`×`scale` (no system
+/// font needed: `bdg show` labels its figures with it too).
+pub fn text(
+    root: &Root,
+    x: i32,
+    y: i32,
+    s: &str,
+    color: RGBColor,
+    scale: i32,
+) -> Result<(), String> {
     for (index, ch) in s.chars().enumerate() {
         let glyph = font8x8::legacy::BASIC_LEGACY
             .get(ch as usize)

@@ -32,6 +32,9 @@ pub struct LaunchSection {
     pub rt_core: Option<usize>,
     /// Core the perception process is pinned to.
     pub perception_core: Option<usize>,
+    /// Core `bdg-record` is pinned to (absent: core 0), off bdg-rt's: compression there never
+    /// competes with the real-time loop.
+    pub record_core: Option<usize>,
     /// bdg-sim's SCHED_FIFO priority on the wall clock (0: SCHED_OTHER; absent: bdg-sim's
     /// own default, 70); must stay below bdg-rt's `[rt] fifo_priority`.
     pub sim_fifo_priority: Option<i32>,
@@ -114,6 +117,23 @@ impl StackConfig {
             toml::Value::try_from(self.executor).context("cannot write the executor config")?;
         table.insert("executor".into(), executor);
         toml::to_string(&table).context("cannot write the bdg-rt config")
+    }
+
+    /// The whole effective configuration as TOML (`--disable` applied), for a recording's
+    /// metadata: a replay runs the executor with exactly this.
+    pub fn stack_toml(&self) -> Result<String> {
+        let mut table = toml::Table::new();
+        let launch =
+            toml::Value::try_from(&self.launch).context("cannot write the launch config")?;
+        table.insert("launch".into(), launch);
+        table.insert("rt".into(), toml::Value::Table(self.rt.clone()));
+        let executor =
+            toml::Value::try_from(self.executor).context("cannot write the executor config")?;
+        table.insert("executor".into(), executor);
+        let perception = toml::Value::try_from(&self.perception)
+            .context("cannot write the perception config")?;
+        table.insert("perception".into(), perception);
+        toml::to_string(&table).context("cannot write the stack config")
     }
 
     /// The TOML handed to bdg-perception: `[perception]`.
@@ -250,6 +270,20 @@ mod tests {
         let text = config.rt_toml().expect("writes");
         let back = StackConfig::parse_named(&text, "round trip").expect("reads back");
         assert_eq!(back.executor, config.executor);
+    }
+
+    #[test]
+    fn the_whole_effective_config_survives_the_round_trip_to_a_recording() {
+        let (mut config, _) = StackConfig::load(None).expect("shipped config");
+        config.executor.squeeze_speed_mps = 0.03;
+        config.launch.record_core = Some(0);
+        let text = config.stack_toml().expect("writes");
+        let back = StackConfig::parse_named(&text, "round trip").expect("reads back");
+        assert_eq!(back.executor, config.executor);
+        assert_eq!(back.launch, config.launch);
+        let rt = bdg_rt::driver::RtFileConfig::from_toml_str(&text, "round trip")
+            .expect("bdg-rt reads it too");
+        assert_eq!(rt.executor, config.executor);
     }
 
     #[test]

@@ -16,6 +16,7 @@ use shm_schema::{
 };
 
 use crate::config::{check_scene, StackConfig};
+use crate::record::RecorderChild;
 use crate::supervisor::Supervisor;
 use crate::trial::{Criterion, Judge};
 use crate::DemoArgs;
@@ -87,6 +88,24 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     let grasp_pub = Publisher::<GraspSet>::for_topic(&node, &names)?;
     let cloud_sub = Subscriber::<ObjectCloud>::for_topic(&node, &names)?;
 
+    // The recorder first: its subscribers exist before anything of the stack publishes.
+    let recorder = match &args.record {
+        Some(out) => {
+            let stack_config = run_dir.join("stack.toml");
+            std::fs::write(&stack_config, config.stack_toml()?)
+                .with_context(|| format!("cannot write {}", stack_config.display()))?;
+            Some(RecorderChild::start(
+                &prefix,
+                out,
+                config.launch.record_core.unwrap_or(0),
+                Some(&stack_config),
+                args.scene.as_deref(),
+                args.urdf.as_deref(),
+            )?)
+        }
+        None => None,
+    };
+
     let mut supervisor = Supervisor::default();
     let mut sim_args = vec!["--prefix".to_string(), prefix.clone()];
     let mut rt_args = vec![
@@ -156,7 +175,10 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         &interrupted,
     );
     supervisor.shutdown(Duration::from_secs(3));
+    // After the stack: the recording holds everything it published.
+    let recorded = recorder.map(RecorderChild::stop);
     let _ = std::fs::remove_dir_all(&run_dir);
+    recorded.transpose()?;
     outcome
 }
 

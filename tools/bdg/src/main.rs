@@ -7,6 +7,10 @@ mod bench;
 mod config;
 mod demo;
 mod perceive;
+mod record;
+mod replay;
+mod show;
+mod show_png;
 mod supervisor;
 mod trial;
 
@@ -35,6 +39,14 @@ enum Commands {
     /// The other process of a bench measurement (started by `bdg bench` itself).
     #[command(hide = true)]
     BenchPeer(bench::BenchPeerArgs),
+    /// Record a running stack (every service under a prefix) to an MCAP file until Ctrl-C.
+    Record(record::RecordArgs),
+    /// Make a valid MCAP of every complete chunk of a recording whose recorder was killed.
+    Recover(replay::RecoverArgs),
+    /// Feed a recording's inputs to the executor cycle by cycle and compare every command.
+    Replay(replay::ReplayArgs),
+    /// Summarise a recording: channels, lost messages, executor states, the trial's result.
+    Show(show::ShowArgs),
 }
 
 /// Options of `bdg demo`.
@@ -71,6 +83,9 @@ pub struct DemoArgs {
     /// Vendor URDF for bdg-rt instead of the project's own model.
     #[arg(long)]
     pub urdf: Option<PathBuf>,
+    /// Record the trial to this MCAP file (bdg-record starts first, finishes after the stack).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -80,6 +95,10 @@ fn main() -> ExitCode {
         Commands::Perceive(args) => perceive::run(&args),
         Commands::Bench(args) => bench::run(&args),
         Commands::BenchPeer(args) => bench::peer(&args),
+        Commands::Record(args) => record::run(&args),
+        Commands::Recover(args) => replay::recover(&args),
+        Commands::Replay(args) => replay::run(&args),
+        Commands::Show(args) => show::run(&args),
     };
     match result {
         Ok(code) => code,
