@@ -83,11 +83,13 @@ pub fn recover(args: &RecoverArgs) -> Result<ExitCode> {
     let last = report.last_log_time.map_or("no message".to_string(), |ns| {
         format!("last message at {:.3} s", ns as f64 / 1e9)
     });
+    let chunks = report.chunks.map_or("every chunk".to_string(), |n| {
+        format!("{n} complete chunks")
+    });
     println!(
-        "bdg recover: wrote {}: {} messages from {} complete chunks, {last} (CLOCK_MONOTONIC)",
+        "bdg recover: wrote {}: {} messages from {chunks}, {last} (CLOCK_MONOTONIC)",
         args.out.display(),
         report.total(),
-        report.chunks,
     );
     match (&report.stopped, report.was_complete) {
         (_, true) => println!(

@@ -32,7 +32,7 @@ pub struct ShowArgs {
 /// A state the executor entered, and when.
 #[derive(Debug, Clone)]
 pub struct StateSpan {
-    /// Seconds since the recording's first status.
+    /// Executor time it was entered at, s ((cycle − 1) × period).
     pub t_s: f64,
     /// The executor cycle it was entered in.
     pub cycle: u64,
@@ -42,7 +42,7 @@ pub struct StateSpan {
     pub reason: Option<String>,
 }
 
-/// Time series for the plot, seconds since the first status.
+/// Time series for the plot, in executor time (s).
 #[derive(Debug, Clone, Default)]
 pub struct Series {
     /// (t, distance between the palms from FK of the measured joints, m).
@@ -59,7 +59,30 @@ pub struct Series {
     pub criterion_lift_m: f64,
 }
 
-fn state_spans(statuses: &[ExecutorStatus], t0: u64) -> Vec<StateSpan> {
+/// Executor time of a stamp: (cycle − 1) × period of the newest cycle whose status was stamped
+/// at or before it, so lock-step and wall-clock recordings share one time axis (in lock-step
+/// the log time runs faster than the robot's).
+struct Clock {
+    stamps_ns: Vec<u64>,
+    period_s: f64,
+}
+
+impl Clock {
+    fn new(statuses: &[ExecutorStatus], period_s: f64) -> Self {
+        Clock {
+            stamps_ns: statuses.iter().map(|s| s.header.stamp_ns).collect(),
+            period_s,
+        }
+    }
+
+    /// Seconds of executor time at `stamp_ns` (0 before the first cycle).
+    fn at(&self, stamp_ns: u64) -> f64 {
+        let cycles = self.stamps_ns.partition_point(|&s| s <= stamp_ns);
+        cycles.saturating_sub(1) as f64 * self.period_s
+    }
+}
+
+fn state_spans(statuses: &[ExecutorStatus], period_s: f64) -> Vec<StateSpan> {
     let mut spans: Vec<StateSpan> = Vec::new();
     for status in statuses {
         let state = ExecutorState::from_u32(status.state).unwrap_or(ExecutorState::Fault);
@@ -67,7 +90,7 @@ fn state_spans(statuses: &[ExecutorStatus], t0: u64) -> Vec<StateSpan> {
             let reason = matches!(state, ExecutorState::Fault | ExecutorState::Failed)
                 .then(|| status.fault.to_string());
             spans.push(StateSpan {
-                t_s: seconds(status.header.stamp_ns, t0),
+                t_s: status.cycle.saturating_sub(1) as f64 * period_s,
                 cycle: status.cycle,
                 state,
                 reason,
@@ -198,12 +221,14 @@ pub fn run(args: &ShowArgs) -> Result<ExitCode> {
         None => println!("lost: unknown (no recorder counts in the file)"),
     }
 
-    let t0 = statuses.first().map_or(start, |s| s.header.stamp_ns);
-    let spans = state_spans(&statuses, t0);
+    let config = recorded_config(&recording).ok().flatten();
+    let period_s = config.map_or(0.02, |c| c.period_s);
+    let clock = Clock::new(&statuses, period_s);
+    let spans = state_spans(&statuses, period_s);
     if spans.is_empty() {
         println!("executor: no status recorded");
     } else {
-        println!("executor:");
+        println!("executor (time = (cycle - 1) x {:.0} ms):", period_s * 1e3);
         for span in &spans {
             match &span.reason {
                 Some(reason) => println!(
@@ -270,7 +295,7 @@ pub fn run(args: &ShowArgs) -> Result<ExitCode> {
         };
         for state in &states {
             series.palm_distance_m.push((
-                seconds(state.header.stamp_ns, t0),
+                clock.at(state.header.stamp_ns),
                 palm_distance_m(&model, &state.position_rad),
             ));
         }
@@ -280,21 +305,20 @@ pub fn run(args: &ShowArgs) -> Result<ExitCode> {
                     .iter()
                     .copied()
                     .fold(f64::NEG_INFINITY, f64::max);
-                series.finger_force_n[hand].push((seconds(sense.header.stamp_ns, t0), force));
+                series.finger_force_n[hand].push((clock.at(sense.header.stamp_ns), force));
             }
         }
         for truth in &truths {
             let lift = truth.object_in_torso.translation_m[2]
                 - truth.initial_object_in_torso.translation_m[2];
-            series
-                .lift_m
-                .push((seconds(truth.header.stamp_ns, t0), lift));
+            series.lift_m.push((clock.at(truth.header.stamp_ns), lift));
         }
         let frames = raw
             .get(topics::CAMERA_RGB)
             .map(Vec::as_slice)
             .unwrap_or(&[]);
-        let written = show_png::write(dir, &path, &series, frames, t0)?;
+        let frame_times: Vec<f64> = frames.iter().map(|f| clock.at(f.log_time)).collect();
+        let written = show_png::write(dir, &path, &series, frames, &frame_times)?;
         for file in written {
             println!("wrote {}", file.display());
         }

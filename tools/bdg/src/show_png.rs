@@ -28,7 +28,7 @@ pub fn write(
     name: &str,
     series: &Series,
     frames: &[RawMessage],
-    t0: u64,
+    frame_times_s: &[f64],
 ) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let mut written = Vec::new();
@@ -36,7 +36,7 @@ pub fn write(
         println!("{name}: no camera frame recorded: frames.png not written");
     } else {
         let path = dir.join("frames.png");
-        frame_strip(&path, name, frames, t0)?;
+        frame_strip(&path, name, frames, frame_times_s)?;
         written.push(path);
     }
     let path = dir.join("trial.png");
@@ -49,7 +49,7 @@ fn failed(path: &Path) -> impl Fn(String) -> anyhow::Error + '_ {
     move |message| anyhow!("cannot draw {}: {message}", path.display())
 }
 
-fn frame_strip(path: &Path, name: &str, frames: &[RawMessage], t0: u64) -> Result<()> {
+fn frame_strip(path: &Path, name: &str, frames: &[RawMessage], times_s: &[f64]) -> Result<()> {
     let picks: Vec<usize> = if frames.len() <= STRIP_FRAMES {
         (0..frames.len()).collect()
     } else {
@@ -62,10 +62,11 @@ fn frame_strip(path: &Path, name: &str, frames: &[RawMessage], t0: u64) -> Resul
         let frame = &frames[index];
         let (width, height, rgb) = decode_rgb(&frame.data)
             .map_err(|e| anyhow!("{name}: camera frame {index} is malformed: {e}"))?;
-        tiles.push((frame, width / SHRINK, height / SHRINK, width, rgb));
+        let t_s = times_s.get(index).copied().unwrap_or(0.0);
+        tiles.push((frame, t_s, width / SHRINK, height / SHRINK, width, rgb));
     }
-    let tile_w = tiles.iter().map(|t| t.1).max().unwrap_or(1) as i32;
-    let tile_h = tiles.iter().map(|t| t.2).max().unwrap_or(1) as i32;
+    let tile_w = tiles.iter().map(|t| t.2).max().unwrap_or(1) as i32;
+    let tile_h = tiles.iter().map(|t| t.3).max().unwrap_or(1) as i32;
     let cols = tiles.len().min(3) as i32;
     let rows = (tiles.len() as i32 + cols - 1) / cols;
     let label_h = 16;
@@ -73,7 +74,7 @@ fn frame_strip(path: &Path, name: &str, frames: &[RawMessage], t0: u64) -> Resul
     let root = BitMapBackend::new(path, (width as u32, height as u32)).into_drawing_area();
     let fail = failed(path);
     root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
-    for (slot, (frame, w, h, full_w, rgb)) in tiles.iter().enumerate() {
+    for (slot, (frame, t_s, w, h, full_w, rgb)) in tiles.iter().enumerate() {
         let x0 = (slot as i32 % cols) * tile_w;
         let y0 = (slot as i32 / cols) * (tile_h + label_h);
         for y in 0..*h {
@@ -94,11 +95,7 @@ fn frame_strip(path: &Path, name: &str, frames: &[RawMessage], t0: u64) -> Resul
                     .map_err(|e| fail(e.to_string()))?;
             }
         }
-        let label = format!(
-            "t {:.2} s, frame {}",
-            (frame.log_time as f64 - t0 as f64) / 1e9,
-            frame.sequence
-        );
+        let label = format!("t {t_s:.2} s, frame {}", frame.sequence);
         text(&root, x0 + 4, y0 + 4, &label, INK, 1).map_err(&fail)?;
     }
     root.present().map_err(|e| fail(e.to_string()))?;
@@ -117,6 +114,12 @@ fn tick_step(span: f64) -> f64 {
 }
 
 fn label(value: f64, step: f64) -> String {
+    // A tick a rounding error away from 0 reads "0", not "-0.00".
+    let value = if value.abs() < 1e-6 * step {
+        0.0
+    } else {
+        value
+    };
     let decimals = if step >= 1.0 {
         0
     } else {
@@ -204,7 +207,7 @@ fn trial_plot(path: &Path, name: &str, series: &Series) -> Result<()> {
         &root,
         PLOT_W / 2 - 120,
         height - 18,
-        "time since the first executor cycle (s)",
+        "executor time (s): (cycle - 1) x period",
         INK,
         1,
     )
@@ -291,7 +294,15 @@ fn draw_panel(
         }
         if label_states {
             let row = (index % 2) as i32;
-            text(root, x + 2, top + 20 + 10 * row, span.state.name(), MARK, 1)?;
+            let name = span.state.name();
+            // Near the right edge the name goes to the left of its line.
+            let width = 8 * name.len() as i32;
+            let at = if x + 2 + width > right {
+                x - 2 - width
+            } else {
+                x + 2
+            };
+            text(root, at, top + 20 + 10 * row, name, MARK, 1)?;
         }
     }
     for (value, name) in &panel.marks {
@@ -301,7 +312,7 @@ fn draw_panel(
         text(
             root,
             right - 8 * name.len() as i32 - 4,
-            y - 12,
+            y + 4,
             name,
             RED_,
             1,

@@ -17,6 +17,7 @@ pub mod reader;
 pub mod recorder;
 pub mod recover;
 pub mod replay;
+pub mod scan;
 pub mod schemas;
 pub mod stats;
 pub mod topics;

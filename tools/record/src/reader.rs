@@ -4,10 +4,12 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-use mcap::{MessageStream, Summary, MAGIC};
+use mcap::records::Record;
+use mcap::{Summary, MAGIC};
 use serde_json::Value;
 
 use crate::recorder::metadata;
+use crate::scan::{scan, ScanEnd};
 use crate::{topics, RecordError};
 
 /// One message of a recording, copied out.
@@ -184,7 +186,7 @@ impl Recording {
     }
 
     /// Every message of the `topics` asked for, in file order, per topic. One pass over the
-    /// file; a damaged chunk is an error naming the file.
+    /// file (`crate::scan`: every length checked); a damaged chunk is an error naming the file.
     pub fn collect(
         &self,
         wanted: &[&str],
@@ -193,22 +195,41 @@ impl Recording {
             .iter()
             .map(|topic| (topic.to_string(), Vec::new()))
             .collect();
-        let stream = MessageStream::new(&self.bytes)
-            .map_err(|error| RecordError::read(&self.path, format!("cannot be read: {error}")))?;
-        for (index, message) in stream.enumerate() {
-            let message = message.map_err(|error| {
-                RecordError::read(
-                    &self.path,
-                    format!("is damaged after {index} messages: {error}"),
-                )
-            })?;
-            if let Some(list) = out.get_mut(message.channel.topic.as_str()) {
-                list.push(RawMessage {
-                    log_time: message.log_time,
-                    sequence: message.sequence,
-                    data: message.data.into_owned(),
-                });
+        let mut topics_by_id: HashMap<u16, String> = HashMap::new();
+        let mut unknown_channel = None;
+        let end = scan(&self.bytes, |record| match record {
+            Record::Channel(channel) => {
+                topics_by_id.insert(channel.id, channel.topic);
             }
+            Record::Message { header, data } => match topics_by_id.get(&header.channel_id) {
+                Some(topic) => {
+                    if let Some(list) = out.get_mut(topic.as_str()) {
+                        list.push(RawMessage {
+                            log_time: header.log_time,
+                            sequence: header.sequence,
+                            data: data.into_owned(),
+                        });
+                    }
+                }
+                None => unknown_channel = unknown_channel.or(Some(header.channel_id)),
+            },
+            _ => {}
+        })
+        .map_err(|what| RecordError::read(&self.path, what))?;
+        if let ScanEnd::Stopped(stopped) = end {
+            return Err(RecordError::read(
+                &self.path,
+                format!(
+                    "is damaged after {} complete chunks: {}",
+                    stopped.chunks, stopped.what
+                ),
+            ));
+        }
+        if let Some(id) = unknown_channel {
+            return Err(RecordError::read(
+                &self.path,
+                format!("has a message on channel {id}, which no channel record declares"),
+            ));
         }
         Ok(out)
     }

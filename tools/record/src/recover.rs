@@ -8,12 +8,12 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use mcap::read::{ChunkReader, LinearReader, Options};
 use mcap::records::{MessageHeader, Metadata, Record};
 use mcap::{Compression, WriteOptions};
 
 use crate::reader::{check_magic, read_file};
 use crate::recorder::metadata;
+use crate::scan::{scan, ScanEnd};
 use crate::{topics, RecordError};
 
 /// What a recovery kept.
@@ -21,8 +21,8 @@ use crate::{topics, RecordError};
 pub struct RecoverReport {
     /// Messages kept, per topic.
     pub messages: BTreeMap<String, u64>,
-    /// Complete chunks read.
-    pub chunks: u64,
+    /// Complete chunks read before the damage (None: the file was complete).
+    pub chunks: Option<usize>,
     /// Last log time kept, ns.
     pub last_log_time: Option<u64>,
     /// Whether the input was already a complete MCAP (it reached its data-end record).
@@ -66,62 +66,23 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordError
         messages: Vec::new(),
         metadata: Vec::new(),
     };
-    let mut chunks = 0u64;
-    let mut was_complete = false;
-    let mut stopped = None;
-    let reader = LinearReader::new_with_options(&bytes, Options::IgnoreEndMagic.into())
-        .map_err(|error| RecordError::read(&name, format!("cannot be read: {error}")))?;
-    for (index, record) in reader.enumerate() {
-        let record = match record {
-            Ok(record) => record,
-            Err(error) => {
-                stopped = Some(format!("record {index} is cut off or damaged ({error})"));
-                break;
-            }
-        };
-        match record {
-            Record::Schema { header, data } => {
-                kept.schemas
-                    .insert(header.id, (header.name, header.encoding, data.into_owned()));
-            }
-            Record::Channel(channel) => {
-                kept.channels.insert(channel.id, channel);
-            }
-            Record::Message { header, data } => kept.messages.push((header, data.into_owned())),
-            Record::Metadata(record) => kept.metadata.push(record),
-            Record::Chunk { header, data } => match read_chunk(header, &data) {
-                Ok(inner) => {
-                    chunks += 1;
-                    for record in inner {
-                        match record {
-                            Record::Schema { header, data } => {
-                                kept.schemas.insert(
-                                    header.id,
-                                    (header.name, header.encoding, data.into_owned()),
-                                );
-                            }
-                            Record::Channel(channel) => {
-                                kept.channels.insert(channel.id, channel);
-                            }
-                            Record::Message { header, data } => {
-                                kept.messages.push((header, data.into_owned()))
-                            }
-                            _ => {}
-                        }
-                    }
-                }
-                Err(error) => {
-                    stopped = Some(format!("chunk {} is incomplete ({error})", chunks + 1));
-                    break;
-                }
-            },
-            Record::DataEnd(_) => {
-                was_complete = true;
-                break;
-            }
-            _ => {}
+    let end = scan(&bytes, |record| match record {
+        Record::Schema { header, data } => {
+            kept.schemas
+                .insert(header.id, (header.name, header.encoding, data.into_owned()));
         }
-    }
+        Record::Channel(channel) => {
+            kept.channels.insert(channel.id, channel);
+        }
+        Record::Message { header, data } => kept.messages.push((header, data.into_owned())),
+        Record::Metadata(record) => kept.metadata.push(record),
+        _ => {}
+    })
+    .map_err(|what| RecordError::read(&name, what))?;
+    let (chunks, was_complete, stopped) = match end {
+        ScanEnd::DataEnd => (None, true, None),
+        ScanEnd::Stopped(stopped) => (Some(stopped.chunks), false, Some(stopped.what)),
+    };
 
     let ours = kept.metadata.iter().any(|m| m.name == metadata::RECORDING)
         || kept
@@ -132,8 +93,8 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordError
         return Err(RecordError::read(
             &name,
             format!(
-                "holds nothing of a bdg recording before {}: no {} metadata and none of its \
-                 channels in a complete chunk",
+                "is not a bdg recording: nothing of one before {} (no {} metadata and none of \
+                 its channels in a complete chunk)",
                 stopped.as_deref().unwrap_or("its end"),
                 metadata::RECORDING
             ),
@@ -158,21 +119,6 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecordError
         was_complete,
         stopped,
     })
-}
-
-/// Every record of a chunk, or the reason it cannot be used whole.
-fn read_chunk(
-    header: mcap::records::ChunkHeader,
-    data: &[u8],
-) -> Result<Vec<Record<'static>>, String> {
-    let reader = ChunkReader::new(header, data).map_err(|error| error.to_string())?;
-    reader
-        .map(|record| {
-            record
-                .map(Record::into_owned)
-                .map_err(|error| error.to_string())
-        })
-        .collect()
 }
 
 fn write_recovered(name: &str, output: &Path, kept: &Kept) -> Result<(), RecordError> {

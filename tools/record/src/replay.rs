@@ -311,17 +311,18 @@ pub fn reconstruct(recording: &Recording) -> Result<ReplayInput, RecordError> {
         })
         .collect();
     // A cycle publishes its command, then its status: a command belongs to the first status
-    // stamped at or after it.
+    // stamped at or after it. One after the last status is the last cycle's, cut off with the
+    // recording (a killed recorder's file ends anywhere): it is not replayed.
+    let mut notes = Vec::new();
     for command in &commands {
         let at = statuses.partition_point(|s| s.header.stamp_ns < command.header.stamp_ns);
         let Some(cycle) = cycles.get_mut(at) else {
-            return Err(RecordError::read(
-                path,
-                format!(
-                    "has joint command {} after the last executor status",
-                    command.header.seq
-                ),
+            notes.push(format!(
+                "joint command {} comes after the last executor status (the recording ends \
+                 within its cycle): not compared",
+                command.header.seq
             ));
+            continue;
         };
         if cycle.command.is_some() {
             return Err(RecordError::read(
@@ -381,7 +382,6 @@ pub fn reconstruct(recording: &Recording) -> Result<ReplayInput, RecordError> {
         cycles[n].hand_sense = sense;
     }
 
-    let mut notes = Vec::new();
     let arrival = |stamp: u64| out_start.partition_point(|&start| start <= stamp);
     for (index, set) in grasp_sets.iter().enumerate() {
         let n = arrival(set.header.stamp_ns);
