@@ -207,19 +207,19 @@ pub fn measure(
     })
 }
 
-fn log_file(dir: &Path, name: &str) -> Result<(PathBuf, File), BenchError> {
+pub(crate) fn log_file(dir: &Path, name: &str) -> Result<(PathBuf, File), BenchError> {
     let path = dir.join(name);
     let file = File::create(&path)
         .map_err(|error| BenchError::io(format!("cannot create {}", path.display()), error))?;
     Ok((path, file))
 }
 
-fn read_log(path: &Path) -> String {
+pub(crate) fn read_log(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_default()
 }
 
 /// Wait for `child` up to `limit` (kill it then); true when it exited successfully.
-fn wait_child(child: &mut std::process::Child, limit: Duration) -> bool {
+pub(crate) fn wait_child(child: &mut std::process::Child, limit: Duration) -> bool {
     let deadline = Instant::now() + limit;
     loop {
         match child.try_wait() {
@@ -236,16 +236,16 @@ fn wait_child(child: &mut std::process::Child, limit: Duration) -> bool {
 }
 
 /// Cycle budget for a healthy run, with slack for VM stalls and start-up.
-fn run_limit(cycles: u64, period_us: u64) -> Duration {
+pub(crate) fn run_limit(cycles: u64, period_us: u64) -> Duration {
     Duration::from_micros(cycles * period_us) * 3 + Duration::from_secs(30)
 }
 
 /// What the collector took from one status.
 #[derive(Debug, Clone, Copy)]
-struct StatusSample {
-    seq: u64,
-    lateness_ns: i64,
-    deadline_misses: u64,
+pub(crate) struct StatusSample {
+    pub(crate) seq: u64,
+    pub(crate) lateness_ns: i64,
+    pub(crate) deadline_misses: u64,
 }
 
 /// Statuses a collector keeps in its subscriber buffer: one second at 1 kHz, so a VM stall
@@ -436,14 +436,14 @@ fn collect_statuses(
 
 /// The status collector of a bdg-rt run, started for a cyclictest run too (on a service no one
 /// publishes), so both tools are measured with the same bench activity on the other core.
-struct Collector {
+pub(crate) struct Collector {
     stop: Arc<AtomicBool>,
     thread: std::thread::JoinHandle<Result<Vec<StatusSample>, BenchError>>,
 }
 
 impl Collector {
     /// Start collecting `names`' statuses; returns once the subscriber exists.
-    fn start(names: &ServiceNames) -> Result<Self, BenchError> {
+    pub(crate) fn start(names: &ServiceNames) -> Result<Self, BenchError> {
         let (ready_tx, ready_rx) = mpsc::channel();
         let stop = Arc::new(AtomicBool::new(false));
         let thread = {
@@ -462,7 +462,7 @@ impl Collector {
     }
 
     /// Take the last statuses and stop.
-    fn finish(self) -> Result<Vec<StatusSample>, BenchError> {
+    pub(crate) fn finish(self) -> Result<Vec<StatusSample>, BenchError> {
         // The last statuses are in the buffer already; one more drain takes them.
         std::thread::sleep(Duration::from_millis(20));
         self.stop.store(true, Ordering::Relaxed);

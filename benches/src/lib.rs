@@ -7,7 +7,8 @@
 //! 1. [`ipc`]: one-way latency between two pinned processes, iceoryx2 versus a Unix socket,
 //!    JointState and RgbdFrame, busy-poll and event wake-up;
 //! 2. [`lateness`]: wake-up lateness of the real `bdg-rt` loop beside `cyclictest`, idle and
-//!    with a hog on the other core;
+//!    with a hog on the other core; [`record_load`]: the same at the stack's 20 ms with the
+//!    real simulator, without and with `bdg-record` recording it;
 //! 3. [`cycle_cost`] and [`e2e`]: the executor's compute time per state, and state → command
 //!    through the real `bdg-rt` in lock-step;
 //! 4. [`demo_load`]: the real-time `bdg demo --scripted`, N runs on a machine loaded with busy
@@ -25,6 +26,7 @@ pub mod ipc;
 pub mod lateness;
 pub mod peer;
 pub mod plot;
+pub mod record_load;
 pub mod report;
 pub mod rig;
 pub mod samples;
@@ -85,6 +87,12 @@ pub struct BenchConfig {
     pub demo_runs: usize,
     /// The stack configuration those runs use.
     pub demo_config: PathBuf,
+    /// Cycles per condition of the lateness-while-recording rows (20 ms each).
+    pub record_cycles: u64,
+    /// The bdg-sim binary (None: the recording rows fail, saying so).
+    pub bdg_sim: Option<PathBuf>,
+    /// The bdg-record binary (None: the recording rows fail, saying so).
+    pub bdg_record: Option<PathBuf>,
 }
 
 impl BenchConfig {
@@ -116,6 +124,9 @@ impl BenchConfig {
             command_line: String::new(),
             demo_runs: if quick { 0 } else { 20 },
             demo_config: PathBuf::from("config/bdg.toml"),
+            record_cycles: if quick { 150 } else { 1500 },
+            bdg_sim: None,
+            bdg_record: None,
         }
     }
 }
@@ -197,6 +208,15 @@ pub fn run(config: &BenchConfig) -> Result<Outputs, BenchError> {
     let lateness =
         lateness::measure(&lateness_settings, &config.launcher).map_err(|e| e.to_string());
 
+    let record_load = record_load::measure(&record_load::RecordLoadSettings {
+        cycles: config.record_cycles,
+        rounds: 2,
+        rt: lateness_settings.clone(),
+        bdg_sim: config.bdg_sim.clone(),
+        bdg_record: config.bdg_record.clone(),
+    })
+    .map_err(|e| e.to_string());
+
     eprintln!("bench: cycle cost, {} episodes", config.cycle_cost_episodes);
     let cycle_cost = cycle_cost::measure(config.cycle_cost_episodes, config.rt_core, fifo)
         .map_err(|e| e.to_string());
@@ -231,6 +251,7 @@ pub fn run(config: &BenchConfig) -> Result<Outputs, BenchError> {
         environment: &environment,
         ipc: &ipc_results,
         lateness: &lateness,
+        record_load: &record_load,
         cycle_cost: &cycle_cost,
         e2e: e2e.as_ref(),
         demo_load: &demo_load,

@@ -10,6 +10,7 @@ use crate::environment::Environment;
 use crate::ipc::{IpcResult, Payload, Transport, Variant, WakeMode};
 use crate::lateness::{Lateness, LatenessRun, Tool};
 use crate::plot::{self, Panel, Series, BLUE_, GREEN_, ORANGE};
+use crate::record_load::RecordLoad;
 use crate::samples::{ratio, us, Summary};
 use crate::{BenchConfig, BenchError};
 
@@ -23,6 +24,8 @@ pub struct Input<'a> {
     pub ipc: &'a [(Variant, Result<IpcResult, String>)],
     /// Section 2.
     pub lateness: &'a Result<Lateness, String>,
+    /// Section 2b.
+    pub record_load: &'a Result<RecordLoad, String>,
     /// Section 3, in-process.
     pub cycle_cost: &'a Result<CycleCost, String>,
     /// Section 3, through bdg-rt (None: bdg-rt not built).
@@ -36,10 +39,11 @@ pub struct Input<'a> {
 }
 
 /// Section headings, in order (the quick test checks each is present).
-pub const SECTIONS: [&str; 7] = [
+pub const SECTIONS: [&str; 8] = [
     "## Environment",
     "## 1. IPC one-way latency",
     "## 2. Executor loop lateness",
+    "### 2b. Executor lateness while recording",
     "## 3. Cycle cost",
     "### 3b. End-to-end: JointState in, JointCommand out",
     "## 4. Real-time demo under load",
@@ -57,6 +61,9 @@ impl Input<'_> {
         }
         if let Err(error) = self.lateness {
             failures.push(format!("lateness: {error}"));
+        }
+        if let Err(error) = self.record_load {
+            failures.push(format!("lateness while recording: {error}"));
         }
         if let Err(error) = self.cycle_cost {
             failures.push(format!("cycle cost: {error}"));
@@ -223,11 +230,12 @@ pub fn render(input: &Input) -> String {
 
     render_ipc(input, &mut md);
     render_lateness(input, &mut md);
+    render_record_load(input, &mut md);
     render_cycle_cost(input, &mut md);
     md.push_str(&demo_load::markdown(
         input.demo_load,
         input.demo_settings,
-        SECTIONS[5],
+        SECTIONS[6],
     ));
     render_reproduce(input, &mut md);
     md
@@ -441,8 +449,80 @@ fn render_lateness(input: &Input, md: &mut String) {
     let _ = writeln!(md, "\n![Wake-up lateness](lateness.png)\n");
 }
 
-fn render_cycle_cost(input: &Input, md: &mut String) {
+fn render_record_load(input: &Input, md: &mut String) {
+    let config = input.config;
     let _ = writeln!(md, "{}\n", SECTIONS[3]);
+    let _ = writeln!(
+        md,
+        "The real `bdg-rt` on the wall clock at the stack's **20 ms** period (core {}, same \
+         scheduling as above) with the real `bdg-sim` (camera on, 15 Hz; core {}), its wake-up \
+         lateness read from every `ExecutorStatus`, **without and with `bdg-record`** recording \
+         every service of the stack (JSON + Foxglove protobuf, zstd, a chunk closed every \
+         0.5 s, written to `raw/` and deleted after) on core {}; {} cycles per condition over 2 rounds in \
+         alternating order. A subscriber of the bench drains the camera in both conditions \
+         (the simulator renders only while someone subscribes), so only the recorder differs.\n",
+        core(config.rt_core),
+        core(config.other_core),
+        core(config.other_core),
+        config.record_cycles
+    );
+    let load = match input.record_load {
+        Ok(load) => load,
+        Err(error) => {
+            let _ = writeln!(md, "Failed: {}\n", error.replace('\n', " "));
+            return;
+        }
+    };
+    let _ = writeln!(
+        md,
+        "| recorder | n | p50 | p99 | p99.9 | max | cycles | not read | deadline misses | recorded |"
+    );
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+    for run in &load.runs {
+        let recorded = if run.recording {
+            format!(
+                "{:.1} MB, {} messages, {} lost",
+                run.file_bytes as f64 / 1e6,
+                run.messages,
+                run.recorder_lost
+            )
+        } else {
+            "—".to_string()
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {recorded} |",
+            if run.recording {
+                "with bdg-record"
+            } else {
+                "without bdg-record"
+            },
+            cells(Summary::of(&run.samples_ns)),
+            run.cycles,
+            run.lost,
+            run.deadline_misses,
+        );
+    }
+    let [without, with] = [&load.runs[0], &load.runs[1]].map(|r| Summary::of(&r.samples_ns));
+    let _ = writeln!(
+        md,
+        "\nRatio with / without the recorder (1 = the recorder costs the loop nothing):\n"
+    );
+    let _ = writeln!(md, "| p50 | p99 | p99.9 | max |");
+    let _ = writeln!(md, "|---:|---:|---:|---:|");
+    let pick = |s: Option<Summary>, f: fn(&Summary) -> u64| s.as_ref().map(f);
+    let _ = writeln!(
+        md,
+        "| {} | {} | {} | {} |\n",
+        ratio(pick(with, |s| s.p50_ns), pick(without, |s| s.p50_ns)),
+        ratio(pick(with, |s| s.p99_ns), pick(without, |s| s.p99_ns)),
+        ratio(pick(with, |s| s.p999_ns), pick(without, |s| s.p999_ns)),
+        ratio(pick(with, |s| s.max_ns), pick(without, |s| s.max_ns)),
+    );
+}
+
+fn render_cycle_cost(input: &Input, md: &mut String) {
+    let _ = writeln!(md, "{}\n", SECTIONS[4]);
     let _ = writeln!(md, "### 3a. Executor step per state (in-process)\n");
     match input.cycle_cost {
         Ok(cost) => {
@@ -472,7 +552,7 @@ fn render_cycle_cost(input: &Input, md: &mut String) {
         }
     }
 
-    let _ = writeln!(md, "{}\n", SECTIONS[4]);
+    let _ = writeln!(md, "{}\n", SECTIONS[5]);
     let config = input.config;
     match input.e2e {
         None => {
@@ -524,7 +604,7 @@ fn render_cycle_cost(input: &Input, md: &mut String) {
 }
 
 fn render_reproduce(input: &Input, md: &mut String) {
-    let _ = writeln!(md, "{}\n", SECTIONS[6]);
+    let _ = writeln!(md, "{}\n", SECTIONS[7]);
     let _ = writeln!(
         md,
         "```sh\ncargo build --release --workspace\n\

@@ -51,6 +51,10 @@ pub struct BenchArgs {
     /// 0). Uses config/bdg.toml: run from the repository root.
     #[arg(long, value_name = "N")]
     pub demo_runs: Option<usize>,
+    /// 20 ms cycles per condition of the lateness rows without / with bdg-record (default
+    /// 1500; quick 150).
+    #[arg(long, value_name = "N")]
+    pub record_cycles: Option<u64>,
 }
 
 /// Options of the hidden `bdg bench-peer`: a role and its key=value arguments.
@@ -103,8 +107,16 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
     if args.no_cyclictest {
         config.cyclictest = None;
     }
-    let rt = binary_dir()?.join("bdg-rt");
-    config.bdg_rt = rt.is_file().then_some(rt);
+    if let Some(cycles) = args.record_cycles {
+        config.record_cycles = cycles.max(1);
+    }
+    let found = |name: &str| -> Result<Option<std::path::PathBuf>> {
+        let path = binary_dir()?.join(name);
+        Ok(path.is_file().then_some(path))
+    };
+    config.bdg_rt = found("bdg-rt")?;
+    config.bdg_sim = found("bdg-sim")?;
+    config.bdg_record = found("bdg-record")?;
     config.command_line = std::iter::once("bdg".to_string())
         .chain(std::env::args().skip(1))
         .collect::<Vec<_>>()

@@ -8,10 +8,11 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Section headings the report must carry, in order.
-const SECTIONS: [&str; 6] = [
+const SECTIONS: [&str; 7] = [
     "## Environment",
     "## 1. IPC one-way latency",
     "## 2. Executor loop lateness",
+    "### 2b. Executor lateness while recording",
     "## 3. Cycle cost",
     "### 3b. End-to-end: JointState in, JointCommand out",
     "## Reproduce",
@@ -128,6 +129,31 @@ fn quick_bench_writes_a_report_with_every_section_and_both_figures() {
             );
         }
     }
+    // The recorder's row: the same loop measured without and with bdg-record, in this run.
+    for condition in ["without bdg-record", "with bdg-record"] {
+        let start = format!("| {condition} |");
+        let line = report
+            .lines()
+            .find(|line| line.starts_with(&start))
+            .unwrap_or_else(|| panic!("no {condition} row\n{report}"));
+        let samples: u64 = line
+            .split('|')
+            .nth(2)
+            .unwrap_or("")
+            .trim()
+            .parse()
+            .unwrap_or(0);
+        assert!(samples > 0, "the {condition} row has no samples: {line}");
+    }
+    let ratio = report
+        .lines()
+        .skip_while(|line| !line.starts_with("Ratio with / without the recorder"))
+        .nth(4)
+        .unwrap_or_else(|| panic!("no recorder ratio row\n{report}"));
+    assert!(
+        ratio.contains('×') && !ratio.contains('—'),
+        "the recorder ratio has numbers: {ratio}"
+    );
     for figure in ["latency.png", "lateness.png"] {
         let bytes = std::fs::read(out.join(figure)).unwrap_or_else(|_| panic!("{figure} written"));
         assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{figure} is a PNG");
