@@ -14,6 +14,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
+use std::fmt::Write as _;
+
 use shm_schema::ports::{open_node, Subscriber};
 use shm_schema::{RgbdFrame, ServiceNames};
 
@@ -22,6 +24,8 @@ use crate::lateness::{
     LatenessSettings,
 };
 use crate::peer::unique_tag;
+use crate::report::cells;
+use crate::samples::{ratio, Summary};
 use crate::sched::plain_command;
 use crate::BenchError;
 
@@ -321,6 +325,83 @@ fn run_once(
         recorder_lost,
         placement: rt_placement(&stderr),
     })
+}
+
+/// The report's section: the table, the ratio row, or why it failed.
+pub fn markdown(
+    result: &Result<RecordLoad, String>,
+    heading: &str,
+    rt_core: &str,
+    other_core: &str,
+    cycles: u64,
+) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "{heading}\n");
+    let _ = writeln!(
+        md,
+        "The real `bdg-rt` on the wall clock at the stack's **20 ms** period (core {rt_core}, \
+         same scheduling as above) with the real `bdg-sim` (camera on, 15 Hz; core \
+         {other_core}), its wake-up lateness read from every `ExecutorStatus`, **without and \
+         with `bdg-record`** recording every service of the stack (JSON + Foxglove protobuf, \
+         zstd, a chunk closed every 0.5 s, written to `raw/` and deleted after) on core \
+         {other_core}; {cycles} cycles per condition over 2 rounds in alternating order. A \
+         subscriber of the bench drains the camera in both conditions (the simulator renders \
+         only while someone subscribes), so only the recorder differs.\n"
+    );
+    let load = match result {
+        Ok(load) => load,
+        Err(error) => {
+            let _ = writeln!(md, "Failed: {}\n", error.replace('\n', " "));
+            return md;
+        }
+    };
+    let _ = writeln!(
+        md,
+        "| recorder | n | p50 | p99 | p99.9 | max | cycles | not read | deadline misses | recorded |"
+    );
+    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+    for run in &load.runs {
+        let recorded = if run.recording {
+            format!(
+                "{:.1} MB, {} messages, {} lost",
+                run.file_bytes as f64 / 1e6,
+                run.messages,
+                run.recorder_lost
+            )
+        } else {
+            "—".to_string()
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {recorded} |",
+            if run.recording {
+                "with bdg-record"
+            } else {
+                "without bdg-record"
+            },
+            cells(Summary::of(&run.samples_ns)),
+            run.cycles,
+            run.lost,
+            run.deadline_misses,
+        );
+    }
+    let [without, with] = [&load.runs[0], &load.runs[1]].map(|r| Summary::of(&r.samples_ns));
+    let _ = writeln!(
+        md,
+        "\nRatio with / without the recorder (1 = the recorder costs the loop nothing):\n"
+    );
+    let _ = writeln!(md, "| p50 | p99 | p99.9 | max |");
+    let _ = writeln!(md, "|---:|---:|---:|---:|");
+    let pick = |s: Option<Summary>, f: fn(&Summary) -> u64| s.as_ref().map(f);
+    let _ = writeln!(
+        md,
+        "| {} | {} | {} | {} |\n",
+        ratio(pick(with, |s| s.p50_ns), pick(without, |s| s.p50_ns)),
+        ratio(pick(with, |s| s.p99_ns), pick(without, |s| s.p99_ns)),
+        ratio(pick(with, |s| s.p999_ns), pick(without, |s| s.p999_ns)),
+        ratio(pick(with, |s| s.max_ns), pick(without, |s| s.max_ns)),
+    );
+    md
 }
 
 #[cfg(test)]

@@ -178,7 +178,7 @@ pub fn draw_figures(input: &Input) -> Result<Vec<PathBuf>, BenchError> {
 }
 
 /// `| n | p50 | p99 | p99.9 | max |` cells (µs), or dashes.
-fn cells(summary: Option<Summary>) -> String {
+pub(crate) fn cells(summary: Option<Summary>) -> String {
     match summary {
         Some(s) => format!(
             "{} | {} | {} | {} | {}",
@@ -451,74 +451,13 @@ fn render_lateness(input: &Input, md: &mut String) {
 
 fn render_record_load(input: &Input, md: &mut String) {
     let config = input.config;
-    let _ = writeln!(md, "{}\n", SECTIONS[3]);
-    let _ = writeln!(
-        md,
-        "The real `bdg-rt` on the wall clock at the stack's **20 ms** period (core {}, same \
-         scheduling as above) with the real `bdg-sim` (camera on, 15 Hz; core {}), its wake-up \
-         lateness read from every `ExecutorStatus`, **without and with `bdg-record`** recording \
-         every service of the stack (JSON + Foxglove protobuf, zstd, a chunk closed every \
-         0.5 s, written to `raw/` and deleted after) on core {}; {} cycles per condition over 2 rounds in \
-         alternating order. A subscriber of the bench drains the camera in both conditions \
-         (the simulator renders only while someone subscribes), so only the recorder differs.\n",
-        core(config.rt_core),
-        core(config.other_core),
-        core(config.other_core),
-        config.record_cycles
-    );
-    let load = match input.record_load {
-        Ok(load) => load,
-        Err(error) => {
-            let _ = writeln!(md, "Failed: {}\n", error.replace('\n', " "));
-            return;
-        }
-    };
-    let _ = writeln!(
-        md,
-        "| recorder | n | p50 | p99 | p99.9 | max | cycles | not read | deadline misses | recorded |"
-    );
-    let _ = writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|");
-    for run in &load.runs {
-        let recorded = if run.recording {
-            format!(
-                "{:.1} MB, {} messages, {} lost",
-                run.file_bytes as f64 / 1e6,
-                run.messages,
-                run.recorder_lost
-            )
-        } else {
-            "—".to_string()
-        };
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {recorded} |",
-            if run.recording {
-                "with bdg-record"
-            } else {
-                "without bdg-record"
-            },
-            cells(Summary::of(&run.samples_ns)),
-            run.cycles,
-            run.lost,
-            run.deadline_misses,
-        );
-    }
-    let [without, with] = [&load.runs[0], &load.runs[1]].map(|r| Summary::of(&r.samples_ns));
-    let _ = writeln!(
-        md,
-        "\nRatio with / without the recorder (1 = the recorder costs the loop nothing):\n"
-    );
-    let _ = writeln!(md, "| p50 | p99 | p99.9 | max |");
-    let _ = writeln!(md, "|---:|---:|---:|---:|");
-    let pick = |s: Option<Summary>, f: fn(&Summary) -> u64| s.as_ref().map(f);
-    let _ = writeln!(
-        md,
-        "| {} | {} | {} | {} |\n",
-        ratio(pick(with, |s| s.p50_ns), pick(without, |s| s.p50_ns)),
-        ratio(pick(with, |s| s.p99_ns), pick(without, |s| s.p99_ns)),
-        ratio(pick(with, |s| s.p999_ns), pick(without, |s| s.p999_ns)),
-        ratio(pick(with, |s| s.max_ns), pick(without, |s| s.max_ns)),
-    );
+    md.push_str(&crate::record_load::markdown(
+        input.record_load,
+        SECTIONS[3],
+        &core(config.rt_core),
+        &core(config.other_core),
+        config.record_cycles,
+    ));
 }
 
 fn render_cycle_cost(input: &Input, md: &mut String) {

@@ -9,140 +9,22 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{mpsc, Arc, Mutex, OnceLock};
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 
+mod record_support;
+
 use bdg_tests::{binary, repo_root, run_with_deadline, unique_prefix};
+use record_support::{
+    bdg, foreign_mcap, json, number_after, observe, one_stack, path_str, read_back, scratch_dir,
+    seqs, Observed,
+};
 use serde_json::Value;
 use shm_schema::ports::{open_node, Subscriber};
-use shm_schema::{ExecutorState, ExecutorStatus, JointState, RgbdFrame, ServiceNames};
-
-/// The stacks pin processes to the same cores: one at a time.
-static ONE_STACK_AT_A_TIME: Mutex<()> = Mutex::new(());
-
-fn one_stack() -> std::sync::MutexGuard<'static, ()> {
-    ONE_STACK_AT_A_TIME
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
-fn scratch_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("bdg-record-test-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch folder");
-    dir
-}
-
-/// What this test's own subscribers saw of a stack.
-#[derive(Default)]
-struct Observed {
-    joint_states: Vec<JointState>,
-    /// (stamp, cycle, state) of every status.
-    statuses: Vec<(u64, u64, u32)>,
-    /// (seq, CRC of the RGB bytes, CRC of the depth bytes, little-endian) of every frame.
-    frames: Vec<(u64, u32, u32)>,
-    /// Every byte of frame 2: (rgb, depth little-endian).
-    frame_2: Option<(Vec<u8>, Vec<u8>)>,
-}
-
-fn depth_bytes(frame: &RgbdFrame) -> Vec<u8> {
-    frame
-        .depth_mm
-        .iter()
-        .flat_map(|d| d.to_le_bytes())
-        .collect()
-}
-
-/// A thread subscribed to `prefix` (ready when this returns) until `stop`.
-fn observe(prefix: &str, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Observed> {
-    let names = ServiceNames::new(prefix).expect("prefix");
-    let (ready_tx, ready_rx) = mpsc::channel();
-    let thread = std::thread::spawn(move || {
-        let node = open_node(&format!("record-test-{}", std::process::id())).expect("node");
-        let states = Subscriber::<JointState>::for_topic(&node, &names).expect("states");
-        let statuses = Subscriber::<ExecutorStatus>::for_topic(&node, &names).expect("status");
-        let frames = Subscriber::<RgbdFrame>::for_topic(&node, &names).expect("frames");
-        ready_tx.send(()).expect("ready");
-        let mut seen = Observed::default();
-        loop {
-            let stopping = stop.load(Ordering::Relaxed);
-            states
-                .for_each_new(|s| seen.joint_states.push(*s))
-                .expect("states");
-            statuses
-                .for_each_new(|s| seen.statuses.push((s.header.stamp_ns, s.cycle, s.state)))
-                .expect("statuses");
-            frames
-                .for_each_new(|f| {
-                    let depth = depth_bytes(f);
-                    seen.frames.push((
-                        f.header.seq,
-                        crc32fast::hash(&f.rgb),
-                        crc32fast::hash(&depth),
-                    ));
-                    if f.header.seq == 2 {
-                        seen.frame_2 = Some((f.rgb.to_vec(), depth));
-                    }
-                })
-                .expect("frames");
-            if stopping {
-                return seen;
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-    });
-    ready_rx.recv().expect("the observer is subscribed");
-    thread
-}
-
-/// Every message of `path`, per topic, as (log time, sequence, data), read with the mcap crate.
-fn read_back(path: &Path) -> BTreeMap<String, Vec<(u64, u32, Vec<u8>)>> {
-    let bytes = std::fs::read(path).expect("the recording");
-    let summary = mcap::Summary::read(&bytes)
-        .expect("a summary")
-        .expect("a summary section");
-    let mut out: BTreeMap<String, Vec<(u64, u32, Vec<u8>)>> = summary
-        .channels
-        .values()
-        .map(|c| (c.topic.clone(), Vec::new()))
-        .collect();
-    for message in mcap::MessageStream::new(&bytes).expect("messages") {
-        let message = message.expect("a message");
-        out.entry(message.channel.topic.clone()).or_default().push((
-            message.log_time,
-            message.sequence,
-            message.data.into_owned(),
-        ));
-    }
-    out
-}
-
-fn json(data: &[u8]) -> Value {
-    serde_json::from_slice(data).expect("JSON")
-}
-
-fn seqs(messages: &[(u64, u32, Vec<u8>)]) -> Vec<u64> {
-    let mut seqs: Vec<u64> = messages
-        .iter()
-        .map(|m| json(&m.2)["header"]["seq"].as_u64().expect("seq"))
-        .collect();
-    seqs.sort_unstable();
-    seqs
-}
-
-/// A number from a line of a process's output, e.g. the 452 of "bdg-rt: stopped: 452 cycles".
-fn number_after(output: &str, line_start: &str, before: &str) -> u64 {
-    output
-        .lines()
-        .find_map(|line| {
-            let rest = &line[line.find(line_start)? + line_start.len()..];
-            rest[..rest.find(before)?].trim().parse().ok()
-        })
-        .unwrap_or_else(|| panic!("no '{line_start} N{before}' in:\n{output}"))
-}
+use shm_schema::{ExecutorState, ExecutorStatus, JointState, ServiceNames};
 
 /// One recorded lock-step trial, shared by the tests that read it.
 struct Trial {
@@ -336,22 +218,6 @@ fn a_recorded_trial_holds_every_cycle_every_frame_and_what_was_published() {
     for key in ["version", "git_revision", "scene", "config", "prefix"] {
         assert!(info.metadata.contains_key(key), "metadata lacks {key}");
     }
-}
-
-/// Run `bdg ARGS`; (exit code, stdout, stderr).
-fn bdg(args: &[&str]) -> (i32, String, String) {
-    let mut command = Command::new(binary("bdg"));
-    command.args(args);
-    let output = run_with_deadline(&mut command, Duration::from_secs(120))
-        .unwrap_or_else(|timed_out| panic!("bdg {args:?}: {timed_out}"));
-    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    println!("bdg {args:?}:\n{stdout}{stderr}");
-    (output.status.code().unwrap_or(-1), stdout, stderr)
-}
-
-fn path_str(path: &Path) -> &str {
-    path.to_str().expect("a UTF-8 path")
 }
 
 #[test]
@@ -570,27 +436,6 @@ fn a_sigkilled_recorder_leaves_a_file_bdg_recover_restores_to_its_last_chunk() {
     let (code, stdout, _) = bdg(&["replay", path_str(&fixed)]);
     assert_eq!(code, 0, "the recovered prefix replays: {stdout}");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// A valid MCAP that is not a recording of ours.
-fn foreign_mcap() -> Vec<u8> {
-    let mut writer = mcap::WriteOptions::new()
-        .create(std::io::Cursor::new(Vec::new()))
-        .expect("writer");
-    let channel = writer
-        .add_channel(0, "/lidar/points", "cbor", &BTreeMap::new())
-        .expect("channel");
-    let header = mcap::records::MessageHeader {
-        channel_id: channel,
-        sequence: 1,
-        log_time: 1,
-        publish_time: 1,
-    };
-    writer
-        .write_to_known_channel(&header, b"\x01")
-        .expect("message");
-    writer.finish().expect("finish");
-    writer.into_inner().into_inner()
 }
 
 #[test]

@@ -22,6 +22,7 @@ pub mod schemas;
 pub mod stats;
 pub mod topics;
 pub mod visual;
+mod writer;
 
 /// The git revision the recorder was built from (`unknown` outside a checkout).
 pub const GIT_REVISION: &str = env!("BDG_GIT_REVISION");
