@@ -40,12 +40,12 @@ fn an_object_that_stays_on_the_table_ends_in_failed_no_load_never_done() {
     };
     let mut rig = Rig::with_object(ExecutorConfig::default(), anchored);
     assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Failed));
+    // The palms rose off its top: they close in, nothing holds them apart.
     let fault = rig.executor.fault();
-    assert_eq!(fault.code(), ReasonCode::NoLoad, "{fault}");
+    assert!(matches!(fault.code(), ReasonCode::NoLoad), "{fault}");
     assert_eq!(fault.stage(), Some(ExecutorState::Lift));
-    assert!(fault.side().is_some());
     assert!(
-        fault.to_string().contains("palm feels no contact"),
+        fault.to_string().starts_with("no load after the lift"),
         "{fault}"
     );
     assert!(!rig.visited.contains(&ExecutorState::Hold));
@@ -104,14 +104,17 @@ fn a_load_lost_after_done_turns_done_into_failed() {
 }
 
 #[test]
-fn dead_palm_pads_leave_the_weight_to_decide() {
-    // The box is carried: its weight on the palms confirms it although the pads read nothing.
+fn dead_palm_pads_leave_grip_and_weight_to_decide() {
+    // The box is carried: held apart and its weight on the palms, though the pads read nothing.
     let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
     rig.robot.dead_pads = true;
     assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Done));
-    // Left on the table, it weighs nothing on the palms.
+    assert!(rig.status().palms_held_apart_m > 0.015);
+    // A tall object that stays on the table: the palms rise along its sides, still held apart,
+    // but nothing hangs from them.
     let anchored = FakeObject {
         anchored: true,
+        top_z_m: 0.60,
         ..FakeObject::DEFAULT_BOX
     };
     let mut rig = Rig::with_object(ExecutorConfig::default(), anchored);

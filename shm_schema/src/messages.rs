@@ -264,6 +264,9 @@ pub struct ExecutorStatus {
     /// Vertical load the palms carry, estimated from the arm joint torques, N (0 outside the
     /// lift, hold and done).
     pub carried_load_n: f64,
+    /// How much farther apart the measured palms are than the commanded ones, m: the grip the
+    /// load check sees (0 outside the lift, hold and done).
+    pub palms_held_apart_m: f64,
     /// SCHED_FIFO priority in effect, 0 when not real-time.
     pub rt_priority: i32,
     /// CPU core the loop is pinned to, -1 when unpinned.

@@ -51,14 +51,15 @@ pub enum ReasonCode {
     /// A palm's squeeze command travelled its whole allowance without the palm being blocked
     /// (`side`, `value` m travelled, `limit` m allowed).
     SqueezeOutOfTravel = 15,
-    /// After the lift a palm feels no contact, so the object was not carried (`side`, `value`
-    /// = largest taxel on its palm pad, raw, `limit` = the contact threshold, raw).
+    /// After the lift the object does not hold the palms apart: it is not between them, it was
+    /// not carried (`value` = how much farther apart the measured palms are than the commanded
+    /// ones, m, `limit` = the least that counts, m).
     NoLoad = 16,
     /// After the lift the palms carry no weight (`value` = estimated vertical load N, `limit`
     /// = the least load that counts, N).
     NoLoadWeight = 17,
-    /// While holding, a palm lost its contact: the load slipped out (`side`, `value` = largest
-    /// palm taxel, raw, `limit` = threshold, raw).
+    /// While holding, the palms closed in: the object is no longer between them (`value`,
+    /// `limit` as for NoLoad, m).
     LostLoad = 18,
     /// While holding, the carried weight fell away (`value` = estimated vertical load N,
     /// `limit` = the least load that counts now, N).
@@ -71,11 +72,19 @@ pub enum ReasonCode {
     /// `limit` = 0, the most a Rearm accepts) or the executor has nothing to re-arm from
     /// (`value` = NaN; `stage` says where it was).
     RearmRefused = 22,
+    /// In the hold the palms' load relaxed: nothing hangs from them, they are held by friction to
+    /// an object that stayed down (`value` = load now, N, `limit` = the least allowed, N: a
+    /// fraction of the load when the lift ended).
+    NoLoadRelaxed = 23,
+    /// The grip loosened during the lift: the palms slid along an object that stayed down
+    /// (`value` = how far the object holds the palms apart now, m, `limit` = the least allowed,
+    /// m: a fraction of that when the lift began).
+    NoLoadSlid = 24,
 }
 
 impl ReasonCode {
     /// Every code, in wire order.
-    pub const ALL: [ReasonCode; 23] = {
+    pub const ALL: [ReasonCode; 25] = {
         use ReasonCode::*;
         [
             None,
@@ -101,6 +110,8 @@ impl ReasonCode {
             CandidateFlaggedInvalid,
             Malformed,
             RearmRefused,
+            NoLoadRelaxed,
+            NoLoadSlid,
         ]
     };
 
@@ -115,6 +126,8 @@ impl ReasonCode {
             self,
             ReasonCode::NoLoad
                 | ReasonCode::NoLoadWeight
+                | ReasonCode::NoLoadRelaxed
+                | ReasonCode::NoLoadSlid
                 | ReasonCode::LostLoad
                 | ReasonCode::LostLoadWeight
         )
@@ -281,17 +294,27 @@ impl core::fmt::Display for Reason {
             ),
             ReasonCode::NoLoad => write!(
                 f,
-                "no load after the lift: the {side} palm feels no contact (largest palm taxel \
-                 {value:.0}, contact needs > {limit:.0} raw)"
+                "no load after the lift: the object does not hold the palms apart ({value:.3} m \
+                 beyond their command, needs ≥ {limit:.3} m)"
             ),
             ReasonCode::NoLoadWeight => write!(
                 f,
                 "no load after the lift: the palms carry {value:.1} N (needs ≥ {limit:.1} N)"
             ),
+            ReasonCode::NoLoadRelaxed => write!(
+                f,
+                "no load: in the hold the palms' load relaxed to {value:.1} N, below {limit:.1} N \
+                 — nothing hangs from them, friction held them to an object that stayed down"
+            ),
+            ReasonCode::NoLoadSlid => write!(
+                f,
+                "no load: the grip loosened during the lift, the palms slid along an object that \
+                 stayed down ({value:.3} m beyond their command, needs ≥ {limit:.3} m)"
+            ),
             ReasonCode::LostLoad => write!(
                 f,
-                "load lost: the {side} palm lost its contact (largest palm taxel {value:.0}, \
-                 contact needs > {limit:.0} raw)"
+                "load lost: the palms closed in, the object no longer holds them apart \
+                 ({value:.3} m beyond their command, needs ≥ {limit:.3} m)"
             ),
             ReasonCode::LostLoadWeight => write!(
                 f,
@@ -353,9 +376,14 @@ mod tests {
                 | ReasonCode::MeasuredOutOfLimits => &["rad"],
                 ReasonCode::ForceCeiling => &[" N"],
                 ReasonCode::StageTimeout => &[" s"],
-                ReasonCode::PlanningFailed | ReasonCode::SqueezeOutOfTravel => &[" m"],
-                ReasonCode::NoLoad | ReasonCode::LostLoad => &["raw"],
-                ReasonCode::NoLoadWeight | ReasonCode::LostLoadWeight => &[" N"],
+                ReasonCode::PlanningFailed
+                | ReasonCode::SqueezeOutOfTravel
+                | ReasonCode::NoLoad
+                | ReasonCode::NoLoadSlid
+                | ReasonCode::LostLoad => &[" m"],
+                ReasonCode::NoLoadWeight
+                | ReasonCode::LostLoadWeight
+                | ReasonCode::NoLoadRelaxed => &[" N"],
                 ReasonCode::BadCount => &["candidates"],
                 ReasonCode::RearmRefused => &["cycles"],
                 _ => &[],

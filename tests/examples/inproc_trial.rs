@@ -171,6 +171,29 @@ fn main() -> anyhow::Result<()> {
                 palm(Side::Left, &out.position_rad),
                 palm(Side::Right, &out.position_rad),
             );
+            let mut status = ExecutorStatus::zeroed();
+            executor.fill_status(&mut status);
+            let finger_pads = |side: Side| {
+                sense.tactile[side.index()]
+                    .iter()
+                    .enumerate()
+                    .filter(|(index, _)| {
+                        PADS.iter().any(|pad| {
+                            pad.digit != Digit::Palm
+                                && (pad.offset..pad.offset + pad.len()).contains(index)
+                        })
+                    })
+                    .map(|(_, &raw)| raw)
+                    .max()
+                    .unwrap_or(0)
+            };
+            println!(
+                "{cycle:4} load check: palm pads {:?} raw, finger pads [{}, {}] raw, load {:.1} N",
+                status.palm_contact_raw,
+                finger_pads(Side::Left),
+                finger_pads(Side::Right),
+                status.carried_load_n
+            );
             println!(
                 "{cycle:4} {:12} palms L {:+.3} {:+.3} {:+.3} R {:+.3} {:+.3} {:+.3} | sep meas {:.3} cmd {:.3} | force L {:?} R {:?} | palm N {:.1} {:.1} | obj {:+.3} {:+.3} lift {:+.3}",
                 out.state.name(),
@@ -191,8 +214,8 @@ fn main() -> anyhow::Result<()> {
             println!("goal rejected: {}", executor.last_rejection());
             break;
         }
-        if out.state == ExecutorState::Fault {
-            println!("fault: {}", executor.fault());
+        if matches!(out.state, ExecutorState::Fault | ExecutorState::Failed) {
+            println!("{}: {}", out.state.name(), executor.fault());
             break;
         }
         if out.state == ExecutorState::Done {

@@ -39,6 +39,24 @@ impl InprocOutcome {
     }
 }
 
+/// What a trial's observer sees after each cycle.
+pub struct CycleView<'a> {
+    /// Cycle number, from 1.
+    pub cycle: u64,
+    /// What the executor commanded.
+    pub out: &'a CommandOut,
+    /// The executor (its status, its fault).
+    pub executor: &'a Executor,
+    /// What the robot reported this cycle.
+    pub joint_state: &'a JointState,
+    /// What the hands reported this cycle.
+    pub hand_sense: &'a HandSense,
+    /// The simulator's truth this cycle.
+    pub truth: &'a ObjectTruth,
+    /// Lift of the object over its rest height at the goal, m.
+    pub lift_m: f64,
+}
+
 /// Run the goal on the scene until Done, Failed or Fault and then `settle_s` more (or
 /// `max_s` of simulated time).
 pub fn run_trial(
@@ -47,6 +65,18 @@ pub fn run_trial(
     goal: &[f64; DOF],
     settle_s: f64,
     max_s: f64,
+) -> Result<InprocOutcome, String> {
+    run_trial_observed(scene, config, goal, settle_s, max_s, |_| {})
+}
+
+/// [`run_trial`], calling `observe` after every cycle.
+pub fn run_trial_observed(
+    scene: SceneConfig,
+    config: ExecutorConfig,
+    goal: &[f64; DOF],
+    settle_s: f64,
+    max_s: f64,
+    mut observe: impl FnMut(&CycleView),
 ) -> Result<InprocOutcome, String> {
     let model = RobotModel::own().map_err(|error| error.to_string())?;
     let mut executor = Executor::new(&model, config).map_err(|error| error.to_string())?;
@@ -104,6 +134,15 @@ pub fn run_trial(
         if let Some(rest) = rest_z {
             let now = truth.sim_time_s;
             let lift = truth.object_in_torso.translation_m[2] - rest;
+            observe(&CycleView {
+                cycle,
+                out: &out,
+                executor: &executor,
+                joint_state: &state,
+                hand_sense: &sense,
+                truth: &truth,
+                lift_m: lift,
+            });
             outcome.max_lift_m = outcome.max_lift_m.max(lift);
             outcome.final_lift_m = lift;
             if lift >= 0.05 {

@@ -82,7 +82,7 @@ fn palms_in_light_contact_without_the_squeeze_and_the_executor_reports_what_the_
         },
         ..ExecutorConfig::default()
     };
-    let contact_raw = ExecutorConfig::default().load_contact_raw;
+    let contact_raw = ExecutorConfig::default().tactile_threshold_raw;
     let mut light = None;
     let mut probes = String::new();
     for step in 0..=20 {

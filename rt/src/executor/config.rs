@@ -84,8 +84,6 @@ pub struct ExecutorConfig {
     pub hold_s: f64,
     /// Any finger force above this faults the executor, N.
     pub force_ceiling_n: f64,
-    /// Load check: a palm pad touches the object when its largest taxel exceeds this, raw.
-    pub load_contact_raw: u16,
     /// Load check: the palms must carry at least this vertical load, N (a floor: the estimate
     /// from the joint torques is biased by the squeeze by several N).
     pub load_min_n: f64,
@@ -95,6 +93,16 @@ pub struct ExecutorConfig {
     /// Load check: consecutive cycles of the same evidence before a load is confirmed, refused
     /// or declared lost.
     pub load_check_cycles: u32,
+    /// Load check: the object between the palms must hold them at least this much farther
+    /// apart than they are commanded, m.
+    pub load_min_held_apart_m: f64,
+    /// Load check: in the hold the carried load must stay above this fraction of the load when
+    /// the lift ended (a pull that relaxes is friction on an object that stayed down).
+    pub load_relax_fraction: f64,
+    /// Load check: at the top of the lift the object must still hold the palms apart by this
+    /// fraction of how far it did when the lift began (palms that slid along an object that
+    /// stayed down lose their grip).
+    pub load_grip_kept_fraction: f64,
     /// Robot state whose seq has not advanced for this many cycles is stale (fault).
     pub stale_cycles: u32,
     /// Measured joints may exceed their limits by this before the executor faults, rad.
@@ -134,10 +142,12 @@ impl Default for ExecutorConfig {
             lift_speed_mps: 0.05,
             hold_s: 2.0,
             force_ceiling_n: 25.0,
-            load_contact_raw: 300,
             load_min_n: 1.0,
             load_lost_fraction: 0.5,
             load_check_cycles: 3,
+            load_min_held_apart_m: 0.015,
+            load_relax_fraction: 0.85,
+            load_grip_kept_fraction: 0.8,
             stale_cycles: 2,
             measured_limit_tolerance_rad: 0.1,
             step_bound_fraction: 0.5,
@@ -209,7 +219,7 @@ impl ExecutorConfig {
                 });
             }
         }
-        let non_negative: [(&'static str, f64); 7] = [
+        let non_negative: [(&'static str, f64); 8] = [
             ("lateral_shoulder_roll_rad", self.lateral_shoulder_roll_rad),
             ("pregrasp_backoff_m", self.pregrasp_backoff_m),
             ("squeeze_min_gap_m", self.squeeze_min_gap_m),
@@ -220,6 +230,7 @@ impl ExecutorConfig {
             ("lift_height_m", self.lift_height_m),
             ("hold_s", self.hold_s),
             ("load_min_n", self.load_min_n),
+            ("load_min_held_apart_m", self.load_min_held_apart_m),
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -268,12 +279,18 @@ impl ExecutorConfig {
                 });
             }
         }
-        if !(0.0..=1.0).contains(&self.load_lost_fraction) {
-            return Err(ConfigError {
-                name: "load_lost_fraction",
-                value: self.load_lost_fraction,
-                expected: "within 0..=1",
-            });
+        for (name, value) in [
+            ("load_lost_fraction", self.load_lost_fraction),
+            ("load_relax_fraction", self.load_relax_fraction),
+            ("load_grip_kept_fraction", self.load_grip_kept_fraction),
+        ] {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(ConfigError {
+                    name,
+                    value,
+                    expected: "within 0..=1",
+                });
+            }
         }
         Ok(())
     }

@@ -155,11 +155,7 @@ impl Executor {
             for (slot, digit) in CLOSING_DIGITS.iter().enumerate() {
                 self.digit_max_taxel[hand][slot] = max_taxel_on(&message.tactile[hand], *digit);
             }
-            let palm = palm_contact_raw(&message.tactile[hand]);
-            self.palm_contact_raw[hand] = palm;
-            if palm > self.config.load_contact_raw && self.state != ExecutorState::Idle {
-                self.palm_pad_seen[hand] = true;
-            }
+            self.palm_contact_raw[hand] = palm_contact_raw(&message.tactile[hand]);
         }
         true
     }

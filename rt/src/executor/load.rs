@@ -1,32 +1,39 @@
 //! Does the robot carry the object? Decided from what the robot itself senses — never the
-//! simulator's truth — after the lift and through the hold.
+//! simulator's truth — once the lift is done (palms still at the top), through the hold and
+//! after it.
 //!
-//! Two kinds of evidence:
-//! - **palm contact**: the largest taxel of each palm pad. The hug holds the object between the
-//!   palms; when the object stays on the table as the palms rise, or slips out in the hold, the
-//!   palm pads lose it (measured in the simulator: 2400–4095 raw while carried, 0 once the palms
-//!   slid off a 25 kg box or a box with zero friction fell; the fingers' pads may keep touching
-//!   the object's top edge, so they are not evidence).
+//! The evidence, measured in the simulator on every shipped scene and on grasps made to fail:
+//! - **grip**: the object holds the palms apart. After the squeeze each palm's command is inside
+//!   the object, so the measured palms stand wider apart than the commanded ones, by at least
+//!   `load_min_held_apart_m` (carried: 42–101 mm; palms placed in light contact without the
+//!   squeeze: 3–7 mm; 0 once the palms rose off the object or it fell out).
 //! - **weight**: the vertical force on both palms, from the arm joint torques through the palm
-//!   Jacobians ([`bdg_model::ArmChain::palm_wrench_from_torques`]). It is biased by how the
-//!   squeeze presses (≈ 5–10 N on a box resting on the table), so it only decides when it
-//!   falls: below `load_min_n`, or below `load_lost_fraction` of what was carried when the load
-//!   was confirmed.
+//!   Jacobians ([`bdg_model::ArmChain::palm_wrench_from_torques`]), at least `load_min_n`; after
+//!   it was confirmed, at least `load_lost_fraction` of the load then (a box whose friction
+//!   vanished fell in 0.14 s: 25 → 9 N).
+//! - **grip kept through the lift**: palms that slide up along an object that stays down lose
+//!   part of their grip (25 kg objects: the palms held 22–39 % less far apart at the top than at
+//!   the start of the lift); a carried object keeps it (within 6 %): at the top it must still
+//!   hold them apart by `load_grip_kept_fraction` of what it did when the lift began.
+//! - **steadiness in the hold**: a carried load stays (within 2–5 % over the 2 s hold on every
+//!   scene). Palms stuck by friction to an object too heavy to leave the table also feel a pull,
+//!   and also stay held apart, but that pull relaxes as the contact creeps (25 kg objects:
+//!   27–38 % within the hold): in the hold the load must stay above `load_relax_fraction` of what
+//!   it was when the lift ended.
 //!
-//! A palm pad that never read contact although the squeeze found that palm blocked by the object
-//! is taken as dead (a broken pad, not a missing object): for that palm the weight alone
-//! decides. Without the squeeze (an ablation) nothing proves the palm touched, so a silent pad
-//! means no contact.
+//! The palm pads are not evidence: on several grasps the hand base or the fingers carry the
+//! contact, and a carried basin's palms lose their pads' contact as it settles. They are
+//! reported in the status for people.
 //!
 //! A verdict needs `load_check_cycles` consecutive cycles of the same evidence, so one noisy
 //! reading neither confirms nor refutes a load.
 
 use nalgebra::Vector3;
-use shm_schema::{Digit, Reason, ReasonCode, Side, TAXELS_PER_HAND};
+use shm_schema::{Digit, Reason, ReasonCode, TAXELS_PER_HAND};
 
 use super::config::ExecutorConfig;
 
-/// Largest taxel on the palm pad of one hand.
+/// Largest taxel on the palm pad of one hand (reported, not evidence: see the module doc).
 pub fn palm_contact_raw(taxels: &[u16; TAXELS_PER_HAND]) -> u16 {
     shm_schema::max_taxel_on(taxels, Digit::Palm)
 }
@@ -34,17 +41,28 @@ pub fn palm_contact_raw(taxels: &[u16; TAXELS_PER_HAND]) -> u16 {
 /// What the load check sees in one cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LoadEvidence {
-    /// Largest palm-pad taxel per hand (`[left, right]`), raw.
-    pub palm_contact_raw: [u16; 2],
-    /// Whether that hand's palm pad counts as evidence (see the module doc).
-    pub palm_pad_usable: [bool; 2],
     /// Vertical load carried by both palms (positive = the palms hold weight up), N.
     pub load_n: f64,
+    /// How much farther apart the measured palms are than the commanded ones, m.
+    pub held_apart_m: f64,
+    /// The same when the lift began, m.
+    pub held_apart_at_lift_m: f64,
 }
 
 /// The vertical load on both palms from their wrenches: minus the sum of the z forces.
 pub fn carried_load_n(palm_forces_in_torso: &[Vector3<f64>; 2]) -> f64 {
     -(palm_forces_in_torso[0].z + palm_forces_in_torso[1].z)
+}
+
+/// Where in the grasp the evidence is taken: the steadiness of the load is checked in the hold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LoadPhase {
+    /// At the top of the lift, palms still.
+    AfterLift,
+    /// The hold.
+    Hold,
+    /// After the hold (Done).
+    Done,
 }
 
 /// What one cycle of checking decided.
@@ -90,49 +108,45 @@ impl LoadMonitor {
         self.confirmed_load_n
     }
 
-    /// Why `evidence` does not show a carried load (None when it does).
+    /// Why `evidence` does not show a carried load (None when it does). NaN never counts.
     fn missing(
         &self,
         evidence: &LoadEvidence,
+        phase: LoadPhase,
         config: &ExecutorConfig,
         cycle: u64,
     ) -> Option<Reason> {
-        let (contact_code, weight_code) = if self.confirmed {
-            (ReasonCode::LostLoad, ReasonCode::LostLoadWeight)
-        } else {
-            (ReasonCode::NoLoad, ReasonCode::NoLoadWeight)
-        };
-        for side in Side::BOTH {
-            let raw = evidence.palm_contact_raw[side.index()];
-            if evidence.palm_pad_usable[side.index()] && raw <= config.load_contact_raw {
-                return Some(
-                    Reason::new(
-                        contact_code,
-                        Reason::NO_JOINT,
-                        f64::from(raw),
-                        f64::from(config.load_contact_raw),
-                        cycle,
-                    )
-                    .on_side(side),
-                );
-            }
+        let reason =
+            |code, value, limit| Some(Reason::new(code, Reason::NO_JOINT, value, limit, cycle));
+        let grip = evidence.held_apart_m;
+        if grip.is_nan() || grip < config.load_min_held_apart_m {
+            let code = if self.confirmed {
+                ReasonCode::LostLoad
+            } else {
+                ReasonCode::NoLoad
+            };
+            return reason(code, grip, config.load_min_held_apart_m);
         }
-        let least_n = if self.confirmed {
-            config
-                .load_min_n
-                .max(config.load_lost_fraction * self.confirmed_load_n)
-        } else {
-            config.load_min_n
-        };
-        // NaN never counts as a load.
-        if evidence.load_n.is_nan() || evidence.load_n < least_n {
-            return Some(Reason::new(
-                weight_code,
-                Reason::NO_JOINT,
-                evidence.load_n,
-                least_n,
-                cycle,
-            ));
+        let load = evidence.load_n;
+        if !self.confirmed {
+            let kept_m = config.load_grip_kept_fraction * evidence.held_apart_at_lift_m;
+            if grip < kept_m {
+                return reason(ReasonCode::NoLoadSlid, grip, kept_m);
+            }
+            if load.is_nan() || load < config.load_min_n {
+                return reason(ReasonCode::NoLoadWeight, load, config.load_min_n);
+            }
+            return None;
+        }
+        let least_n = config
+            .load_min_n
+            .max(config.load_lost_fraction * self.confirmed_load_n);
+        if load.is_nan() || load < least_n {
+            return reason(ReasonCode::LostLoadWeight, load, least_n);
+        }
+        let steady_n = config.load_relax_fraction * self.confirmed_load_n;
+        if phase == LoadPhase::Hold && load < steady_n {
+            return reason(ReasonCode::NoLoadRelaxed, load, steady_n);
         }
         None
     }
@@ -141,11 +155,12 @@ impl LoadMonitor {
     pub fn observe(
         &mut self,
         evidence: &LoadEvidence,
+        phase: LoadPhase,
         config: &ExecutorConfig,
         cycle: u64,
     ) -> LoadVerdict {
         let needed = config.load_check_cycles;
-        match self.missing(evidence, config, cycle) {
+        match self.missing(evidence, phase, config, cycle) {
             None => {
                 self.bad_cycles = 0;
                 self.good_cycles = self.good_cycles.saturating_add(1);
@@ -164,7 +179,7 @@ impl LoadMonitor {
                 self.bad_cycles = self.bad_cycles.saturating_add(1);
                 if self.bad_cycles < needed {
                     LoadVerdict::Pending
-                } else if self.confirmed {
+                } else if self.confirmed && reason.code() != ReasonCode::NoLoadRelaxed {
                     LoadVerdict::LostLoad(reason)
                 } else {
                     LoadVerdict::NoLoad(reason)
@@ -186,95 +201,204 @@ mod tests {
 
     fn carried(load_n: f64) -> LoadEvidence {
         LoadEvidence {
-            palm_contact_raw: [3000, 2500],
-            palm_pad_usable: [true, true],
             load_n,
+            held_apart_m: 0.05,
+            held_apart_at_lift_m: 0.05,
         }
     }
 
-    fn run(monitor: &mut LoadMonitor, evidence: LoadEvidence, cycles: u32) -> LoadVerdict {
+    fn run(
+        monitor: &mut LoadMonitor,
+        evidence: LoadEvidence,
+        phase: LoadPhase,
+        cycles: u32,
+    ) -> LoadVerdict {
         let config = ExecutorConfig::default();
         let mut verdict = LoadVerdict::Pending;
         for cycle in 0..cycles {
-            verdict = monitor.observe(&evidence, &config, u64::from(cycle));
+            verdict = monitor.observe(&evidence, phase, &config, u64::from(cycle));
         }
         verdict
+    }
+
+    fn confirmed(load_n: f64) -> LoadMonitor {
+        let mut monitor = LoadMonitor::new();
+        let cycles = ExecutorConfig::default().load_check_cycles;
+        run(&mut monitor, carried(load_n), LoadPhase::AfterLift, cycles);
+        assert!(monitor.confirmed());
+        monitor
     }
 
     #[test]
     fn a_carried_load_is_confirmed_after_the_check_cycles_and_then_held() {
         let cycles = ExecutorConfig::default().load_check_cycles;
         let mut monitor = LoadMonitor::new();
+        let after_lift = LoadPhase::AfterLift;
         assert_eq!(
-            run(&mut monitor, carried(30.0), cycles - 1),
+            run(&mut monitor, carried(30.0), after_lift, cycles - 1),
             LoadVerdict::Pending
         );
-        assert_eq!(run(&mut monitor, carried(30.0), 1), LoadVerdict::Carrying);
+        assert_eq!(
+            run(&mut monitor, carried(30.0), after_lift, 1),
+            LoadVerdict::Carrying
+        );
         assert_eq!(monitor.confirmed_load_n(), 30.0);
-        assert_eq!(run(&mut monitor, carried(20.0), 100), LoadVerdict::Carrying);
+        // Steady through the hold, and a slow drift afterwards is no loss.
+        assert_eq!(
+            run(&mut monitor, carried(29.0), LoadPhase::Hold, 100),
+            LoadVerdict::Carrying
+        );
+        assert_eq!(
+            run(&mut monitor, carried(20.0), LoadPhase::Done, 100),
+            LoadVerdict::Carrying
+        );
     }
 
     #[test]
-    fn a_palm_without_contact_after_the_lift_is_no_load_naming_the_side() {
+    fn palms_not_held_apart_by_the_object_carry_nothing_whatever_they_feel() {
         let cycles = ExecutorConfig::default().load_check_cycles;
-        let mut monitor = LoadMonitor::new();
-        let mut evidence = carried(30.0);
-        evidence.palm_contact_raw[1] = 0;
-        let verdict = run(&mut monitor, evidence, cycles);
+        // Light contact without a squeeze: a pull of 8 N, palms 7 mm apart.
+        let mut evidence = carried(8.0);
+        evidence.held_apart_m = 0.007;
+        let verdict = run(
+            &mut LoadMonitor::new(),
+            evidence,
+            LoadPhase::AfterLift,
+            cycles,
+        );
         let LoadVerdict::NoLoad(reason) = verdict else {
             panic!("expected NoLoad, got {verdict:?}");
         };
         assert_eq!(reason.code(), ReasonCode::NoLoad);
-        assert_eq!(reason.side(), Some(Side::Right));
-        assert!(reason.to_string().contains("right palm"), "{reason}");
-    }
-
-    #[test]
-    fn a_dead_pad_leaves_the_weight_to_decide() {
-        let cycles = ExecutorConfig::default().load_check_cycles;
-        let mut evidence = carried(30.0);
-        evidence.palm_contact_raw = [0, 0];
-        evidence.palm_pad_usable = [false, false];
-        assert_eq!(
-            run(&mut LoadMonitor::new(), evidence, cycles),
-            LoadVerdict::Carrying
-        );
-        evidence.load_n = 0.2;
-        let verdict = run(&mut LoadMonitor::new(), evidence, cycles);
-        assert!(
-            matches!(verdict, LoadVerdict::NoLoad(reason) if reason.code() == ReasonCode::NoLoadWeight),
-            "{verdict:?}"
-        );
-        evidence.load_n = f64::NAN;
+        assert!(reason.to_string().contains("0.007 m"), "{reason}");
+        evidence.held_apart_m = f64::NAN;
         assert!(matches!(
-            run(&mut LoadMonitor::new(), evidence, cycles),
+            run(
+                &mut LoadMonitor::new(),
+                evidence,
+                LoadPhase::AfterLift,
+                cycles
+            ),
             LoadVerdict::NoLoad(_)
         ));
     }
 
     #[test]
+    fn held_apart_but_weightless_is_no_load() {
+        let cycles = ExecutorConfig::default().load_check_cycles;
+        for load in [0.2, f64::NAN] {
+            let verdict = run(
+                &mut LoadMonitor::new(),
+                carried(load),
+                LoadPhase::AfterLift,
+                cycles,
+            );
+            assert!(
+                matches!(verdict, LoadVerdict::NoLoad(reason) if reason.code() == ReasonCode::NoLoadWeight),
+                "{verdict:?}"
+            );
+        }
+    }
+
+    #[test]
     fn a_confirmed_load_that_slips_out_is_lost_and_one_bad_cycle_is_not() {
         let config = ExecutorConfig::default();
-        let mut monitor = LoadMonitor::new();
-        run(&mut monitor, carried(30.0), config.load_check_cycles);
+        let mut monitor = confirmed(30.0);
         let mut slipped = carried(30.0);
-        slipped.palm_contact_raw[0] = 0;
-        assert_eq!(run(&mut monitor, slipped, 1), LoadVerdict::Pending);
-        assert_eq!(run(&mut monitor, carried(30.0), 1), LoadVerdict::Carrying);
-        let verdict = run(&mut monitor, slipped, config.load_check_cycles);
+        slipped.held_apart_m = 0.0;
+        assert_eq!(
+            run(&mut monitor, slipped, LoadPhase::Hold, 1),
+            LoadVerdict::Pending
+        );
+        assert_eq!(
+            run(&mut monitor, carried(30.0), LoadPhase::Hold, 1),
+            LoadVerdict::Carrying
+        );
+        let verdict = run(
+            &mut monitor,
+            slipped,
+            LoadPhase::Hold,
+            config.load_check_cycles,
+        );
         assert!(
             matches!(verdict, LoadVerdict::LostLoad(reason) if reason.code() == ReasonCode::LostLoad),
             "{verdict:?}"
         );
         // The weight falling below the fraction of what was carried is a loss too.
-        let mut monitor = LoadMonitor::new();
-        run(&mut monitor, carried(30.0), config.load_check_cycles);
-        let verdict = run(&mut monitor, carried(0.4 * 30.0), config.load_check_cycles);
+        let mut monitor = confirmed(30.0);
+        let verdict = run(
+            &mut monitor,
+            carried(0.4 * 30.0),
+            LoadPhase::Done,
+            config.load_check_cycles,
+        );
         let LoadVerdict::LostLoad(reason) = verdict else {
             panic!("expected LostLoad, got {verdict:?}");
         };
         assert_eq!(reason.code(), ReasonCode::LostLoadWeight);
         assert!((reason.limit - config.load_lost_fraction * 30.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn palms_that_slid_along_the_object_in_the_lift_lost_their_grip() {
+        let cycles = ExecutorConfig::default().load_check_cycles;
+        // Held 52 mm apart when the lift began, 35 mm at its top: they slid (a 25 kg basin).
+        let evidence = LoadEvidence {
+            load_n: 34.0,
+            held_apart_m: 0.035,
+            held_apart_at_lift_m: 0.052,
+        };
+        let verdict = run(
+            &mut LoadMonitor::new(),
+            evidence,
+            LoadPhase::AfterLift,
+            cycles,
+        );
+        let LoadVerdict::NoLoad(reason) = verdict else {
+            panic!("expected NoLoad, got {verdict:?}");
+        };
+        assert_eq!(reason.code(), ReasonCode::NoLoadSlid);
+        assert!((reason.limit - 0.8 * 0.052).abs() < 1e-12);
+        // A carried ball loosens a little as it settles (95 → 90 mm): no slide.
+        let settled = LoadEvidence {
+            held_apart_m: 0.090,
+            held_apart_at_lift_m: 0.095,
+            ..evidence
+        };
+        assert_eq!(
+            run(
+                &mut LoadMonitor::new(),
+                settled,
+                LoadPhase::AfterLift,
+                cycles
+            ),
+            LoadVerdict::Carrying
+        );
+    }
+
+    #[test]
+    fn a_pull_that_relaxes_in_the_hold_was_never_a_load() {
+        let config = ExecutorConfig::default();
+        // Friction on an object that stayed down: 30 N at the top of the lift, 22 N in the hold.
+        let mut monitor = confirmed(30.0);
+        let verdict = run(
+            &mut monitor,
+            carried(22.0),
+            LoadPhase::Hold,
+            config.load_check_cycles,
+        );
+        let LoadVerdict::NoLoad(reason) = verdict else {
+            panic!("expected NoLoad, got {verdict:?}");
+        };
+        assert_eq!(reason.code(), ReasonCode::NoLoadRelaxed);
+        assert!((reason.limit - config.load_relax_fraction * 30.0).abs() < 1e-12);
+        assert!(reason.to_string().contains("22.0 N"), "{reason}");
+        // After the hold the same drift is not checked (only a loss is).
+        let mut monitor = confirmed(30.0);
+        assert_eq!(
+            run(&mut monitor, carried(22.0), LoadPhase::Done, 50),
+            LoadVerdict::Carrying
+        );
     }
 
     #[test]

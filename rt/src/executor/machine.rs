@@ -92,8 +92,10 @@ pub struct Executor {
     pub(super) lift: [LiftReference; 2],
     pub(super) lifted_m: f64,
     pub(super) load: LoadMonitor,
-    pub(super) palm_pad_seen: [bool; 2],
+    pub(super) previous_measured_palms: [Vector3<f64>; 2],
     pub(super) carried_load_n: f64,
+    pub(super) palms_held_apart_m: f64,
+    pub(super) palms_held_apart_at_lift_m: f64,
 
     // Health.
     pub(super) late_wake_excused: bool,
@@ -146,8 +148,10 @@ impl Executor {
             }; 2],
             lifted_m: 0.0,
             load: LoadMonitor::new(),
-            palm_pad_seen: [false; 2],
+            previous_measured_palms: [Vector3::zeros(); 2],
             carried_load_n: 0.0,
+            palms_held_apart_m: 0.0,
+            palms_held_apart_at_lift_m: 0.0,
             late_wake_excused: false,
             fault: Reason::NONE,
             last_rejection: Reason::NONE,
@@ -238,6 +242,7 @@ impl Executor {
         status.candidates_refused = self.candidates_refused;
         status.palm_contact_raw = self.palm_contact_raw.map(u32::from);
         status.carried_load_n = self.carried_load_n;
+        status.palms_held_apart_m = self.palms_held_apart_m;
     }
 
     /// One control cycle.
@@ -441,7 +446,6 @@ impl Executor {
         self.segment_started_cycle = self.cycle;
         self.squeeze = [SqueezeProgress::IDLE; 2];
         self.load = LoadMonitor::new();
-        self.palm_pad_seen = [false; 2];
         if plan.approach_segments > 0 {
             self.enter(ExecutorState::Approach);
         } else {
@@ -458,7 +462,10 @@ impl Executor {
             ExecutorState::Squeeze => self.begin_squeeze(),
             ExecutorState::FingerClose => self.finger_done = [[false; 5]; 2],
             ExecutorState::Lift => self.begin_lift(),
-            ExecutorState::Idle => self.carried_load_n = 0.0,
+            ExecutorState::Idle => {
+                self.carried_load_n = 0.0;
+                self.palms_held_apart_m = 0.0;
+            }
             _ => {}
         }
     }

@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3, Vector6};
 use shm_schema::{ExecutorState, Reason, ReasonCode, Side, DOF};
 
 use super::ingest::CLOSING_DIGITS;
-use super::load::{carried_load_n, LoadEvidence, LoadVerdict};
+use super::load::{carried_load_n, LoadEvidence, LoadPhase, LoadVerdict};
 use super::machine::{Executor, LiftReference, SqueezeProgress};
 use super::plan::{segment_duration, Segment};
 use bdg_model::{arm_q, ARM_JOINTS};
@@ -217,12 +217,17 @@ impl Executor {
 
     pub(super) fn begin_lift(&mut self) {
         self.lifted_m = 0.0;
+        self.palms_held_apart_at_lift_m = self.measure_palms_held_apart_m();
         for side in Side::BOTH {
             let palm = self.palm_pose_of(side, &self.command_rad);
             self.lift[side.index()] = LiftReference {
                 start_in_torso: palm.translation.vector,
                 orientation: palm.rotation,
             };
+            self.previous_measured_palms[side.index()] = self
+                .palm_pose_of(side, &self.measured_rad)
+                .translation
+                .vector;
         }
     }
 
@@ -248,8 +253,21 @@ impl Executor {
             }
         }
         self.carried_load_n = self.measure_load_n();
-        if self.lifted_m >= height && worst_error_m < 0.002 {
-            match self.check_load() {
+        // The measured palms come to rest too before the check (while they move, the servos'
+        // damping adds to the torques the weight is read from).
+        let mut measured_motion_m: f64 = 0.0;
+        for side in Side::BOTH {
+            let measured = self
+                .palm_pose_of(side, &self.measured_rad)
+                .translation
+                .vector;
+            let previous = &mut self.previous_measured_palms[side.index()];
+            measured_motion_m = measured_motion_m.max((measured - *previous).norm());
+            *previous = measured;
+        }
+        let at_rest = measured_motion_m < self.config.squeeze_still_motion_m;
+        if self.lifted_m >= height && worst_error_m < 0.002 && at_rest {
+            match self.check_load(LoadPhase::AfterLift) {
                 LoadVerdict::Carrying => self.advance(),
                 LoadVerdict::NoLoad(reason) | LoadVerdict::LostLoad(reason) => {
                     self.enter_failed(reason)
@@ -261,7 +279,7 @@ impl Executor {
     }
 
     pub(super) fn run_hold(&mut self) -> [f64; DOF] {
-        if self.keep_checking_load()
+        if self.keep_checking_load(LoadPhase::Hold)
             && self.elapsed_s(self.state_entered_cycle) >= self.config.hold_s
         {
             self.advance();
@@ -270,19 +288,19 @@ impl Executor {
     }
 
     pub(super) fn run_done(&mut self) -> [f64; DOF] {
-        self.keep_checking_load();
+        self.keep_checking_load(LoadPhase::Done);
         self.command_rad
     }
 
     /// In the hold and after: the confirmed load must stay. Returns false once it is lost
     /// (the executor is then Failed). Without a lift nothing was confirmed and nothing is
     /// checked: Done then means "grasped", not "lifted".
-    fn keep_checking_load(&mut self) -> bool {
+    fn keep_checking_load(&mut self, phase: LoadPhase) -> bool {
         if !self.load.confirmed() {
             return true;
         }
         self.carried_load_n = self.measure_load_n();
-        match self.check_load() {
+        match self.check_load(phase) {
             LoadVerdict::Carrying | LoadVerdict::Pending => true,
             LoadVerdict::NoLoad(reason) | LoadVerdict::LostLoad(reason) => {
                 self.enter_failed(reason);
@@ -306,19 +324,24 @@ impl Executor {
         carried_load_n(&forces)
     }
 
-    fn check_load(&mut self) -> LoadVerdict {
-        let mut usable = [true; 2];
-        for side in Side::BOTH {
-            let index = side.index();
-            // A pad that never felt the object although the squeeze found the palm blocked is
-            // dead, not evidence of a missing object (see `load.rs`).
-            usable[index] = self.palm_pad_seen[index] || !self.squeeze[index].blocked;
-        }
-        let evidence = LoadEvidence {
-            palm_contact_raw: self.palm_contact_raw,
-            palm_pad_usable: usable,
-            load_n: self.carried_load_n,
+    /// How much farther apart the measured palms are than the commanded ones, m.
+    fn measure_palms_held_apart_m(&self) -> f64 {
+        let separation = |q: &[f64; DOF]| {
+            (self.palm_pose_of(Side::Left, q).translation.vector
+                - self.palm_pose_of(Side::Right, q).translation.vector)
+                .norm()
         };
-        self.load.observe(&evidence, &self.config, self.cycle)
+        separation(&self.measured_rad) - separation(&self.command_rad)
+    }
+
+    fn check_load(&mut self, phase: LoadPhase) -> LoadVerdict {
+        self.palms_held_apart_m = self.measure_palms_held_apart_m();
+        let evidence = LoadEvidence {
+            load_n: self.carried_load_n,
+            held_apart_m: self.palms_held_apart_m,
+            held_apart_at_lift_m: self.palms_held_apart_at_lift_m,
+        };
+        self.load
+            .observe(&evidence, phase, &self.config, self.cycle)
     }
 }
