@@ -304,7 +304,7 @@ impl core::fmt::Display for Reason {
             ReasonCode::NoLoadRelaxed => write!(
                 f,
                 "no load: in the hold the palms' load relaxed to {value:.1} N, below {limit:.1} N \
-                 — nothing hangs from them, friction held them to an object that stayed down"
+                 (a share of the load when the lift ended): the object is not hanging from them"
             ),
             ReasonCode::NoLoadSlid => write!(
                 f,

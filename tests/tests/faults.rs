@@ -786,9 +786,8 @@ fn dead_tactile_pads_leave_the_force_criterion_and_the_grasp_completes() {
         "dead_tactile_pads_leave_the_force_criterion_and_the_grasp_completes",
         &[Row::new(
             "every tactile pad of both hands reads 0 (from before the goal), lock-step",
-            "the finger loop still ends on the force criterion (2.9 N); the load check, the palm \
-             pads silent although the squeeze found both palms blocked, takes them as dead and \
-             lets the weight on the palms decide; the grasp completes",
+            "the finger loop still ends on the force criterion (2.9 N); the load check reads \
+             the grip and the weight on the palms, not the pads; the grasp completes",
             format!(
                 "largest taxel {largest_taxel} throughout; finger stage {} cycles, its 10 \
                  digits ended {} by force > 2.9 N, {} at their closed limit, {} otherwise \
@@ -949,7 +948,8 @@ fn an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done() {
         &[Row::new(
             "object friction dropped to 0 during Hold, lock-step",
             "the object falls (ObjectTruth z drops); the executor sees it from its own sensing \
-             (palm contact, weight on the palms) and ends Failed with LostLoad, never Done",
+             (the palms no longer held apart, the weight gone from them) and ends Failed with \
+             LostLoad, never Done",
             format!(
                 "lift {held_lift:.3} m at the slip, {final_lift:.3} m after; back on the table \
                  {} s (sim) after the slip; executor {} {} cycles after the slip was sent: \
