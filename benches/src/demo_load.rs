@@ -30,6 +30,19 @@ pub struct DemoLoadSettings {
     pub work_dir: PathBuf,
     /// Wall-clock limit of one run, s (a healthy run takes about 12 s).
     pub run_timeout_s: u64,
+    /// Scenes the runs go through in turn (run i takes scene i mod n); empty: the default box.
+    pub scenes: Vec<PathBuf>,
+}
+
+impl DemoLoadSettings {
+    /// The scene of run `index` (1-based), if scenes were given.
+    pub fn scene_of(&self, index: usize) -> Option<&PathBuf> {
+        if self.scenes.is_empty() {
+            None
+        } else {
+            self.scenes.get((index - 1) % self.scenes.len())
+        }
+    }
 }
 
 /// One demo run.
@@ -37,6 +50,8 @@ pub struct DemoLoadSettings {
 pub struct DemoRun {
     /// 1-based.
     pub index: usize,
+    /// The scene's file stem ("default box" without one).
+    pub scene: String,
     /// The demo's exit code (0 success, 1 failed trial, 2 a process broke; None: killed).
     pub exit_code: Option<i32>,
     /// Wall time of the run, s.
@@ -157,10 +172,21 @@ fn run_demo(
         .map(|cpu| StealMeter::start(Some(cpu)))
         .collect();
     let started = Instant::now();
-    let mut child = plain_command(&launcher.program)
+    let mut command = plain_command(&launcher.program);
+    command
         .args(["demo", "--scripted", "--config"])
         .arg(&settings.config)
-        .args(["--prefix", &unique_tag("demo")])
+        .args(["--prefix", &unique_tag("demo")]);
+    let scene = settings.scene_of(index);
+    if let Some(scene) = scene {
+        command.arg("--scene").arg(scene);
+    }
+    let scene = scene
+        .and_then(|path| path.file_stem())
+        .map_or("default box".to_string(), |stem| {
+            stem.to_string_lossy().into_owned()
+        });
+    let mut child = command
         .arg("--wall-timeout-s")
         .arg(settings.run_timeout_s.to_string())
         .stdin(Stdio::null())
@@ -193,6 +219,7 @@ fn run_demo(
     let text = std::fs::read_to_string(&log).unwrap_or_default();
     Ok(DemoRun {
         index,
+        scene,
         exit_code,
         wall_s,
         verdict: parse_verdict(&text),
@@ -398,15 +425,16 @@ pub fn markdown(
     );
     let _ = writeln!(
         md,
-        "| run | exit | wall s | bdg-sim missed deadlines | bdg-sim latest wake-up ms | bdg-sim worst step ms | steal ms per core | bdg-sim scheduling | other real-time threads seen | result |"
+        "| run | scene | exit | wall s | bdg-sim missed deadlines | bdg-sim latest wake-up ms | bdg-sim worst step ms | steal ms per core | bdg-sim scheduling | other real-time threads seen | result |"
     );
-    let _ = writeln!(md, "|---:|---:|---:|---:|---:|---:|---|---|---|---|");
+    let _ = writeln!(md, "|---:|---|---:|---:|---:|---:|---:|---|---|---|---|");
     let or_dash = |value: Option<String>| value.unwrap_or_else(|| "—".to_string());
     for run in &load.runs {
         let _ = writeln!(
             md,
-            "| {} | {} | {:.1} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {:.1} | {} | {} | {} | {} | {} | {} | {} |",
             run.index,
+            run.scene,
             or_dash(run.exit_code.map(|c| c.to_string())),
             run.wall_s,
             or_dash(run.sim_missed_deadlines.map(|n| n.to_string())),

@@ -85,6 +85,8 @@ pub struct BenchConfig {
     pub demo_runs: usize,
     /// The stack configuration those runs use.
     pub demo_config: PathBuf,
+    /// Scenes those runs go through in turn (empty: the default box).
+    pub demo_scenes: Vec<PathBuf>,
 }
 
 impl BenchConfig {
@@ -116,6 +118,7 @@ impl BenchConfig {
             command_line: String::new(),
             demo_runs: if quick { 0 } else { 20 },
             demo_config: PathBuf::from("config/bdg.toml"),
+            demo_scenes: Vec::new(),
         }
     }
 }
@@ -128,6 +131,7 @@ impl BenchConfig {
             config: self.demo_config.clone(),
             work_dir: raw.to_path_buf(),
             run_timeout_s: 60,
+            scenes: self.demo_scenes.clone(),
         }
     }
 }

@@ -51,6 +51,10 @@ pub struct BenchArgs {
     /// 0). Uses config/bdg.toml: run from the repository root.
     #[arg(long, value_name = "N")]
     pub demo_runs: Option<usize>,
+    /// Run those demos through every scene (`*.toml`) in this folder in turn, e.g.
+    /// `tools/sim/scenes` with `--demo-runs 14`: each scene once under load.
+    #[arg(long, value_name = "DIR")]
+    pub demo_scenes: Option<PathBuf>,
 }
 
 /// Options of the hidden `bdg bench-peer`: a role and its key=value arguments.
@@ -99,6 +103,21 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
     config.fifo_priority = args.priority;
     if let Some(runs) = args.demo_runs {
         config.demo_runs = runs;
+    }
+    if let Some(dir) = &args.demo_scenes {
+        let entries = std::fs::read_dir(dir)
+            .with_context(|| format!("--demo-scenes {}: cannot list it", dir.display()))?;
+        let mut scenes: Vec<PathBuf> = entries
+            .filter_map(|entry| entry.ok().map(|entry| entry.path()))
+            .filter(|path| path.extension().is_some_and(|ext| ext == "toml"))
+            .collect();
+        scenes.sort();
+        anyhow::ensure!(
+            !scenes.is_empty(),
+            "--demo-scenes {}: no .toml scene in it",
+            dir.display()
+        );
+        config.demo_scenes = scenes;
     }
     if args.no_cyclictest {
         config.cyclictest = None;
