@@ -158,6 +158,9 @@ pub fn lift_m(truth: &ObjectTruth) -> f64 {
     truth.object_in_torso.translation_m[2] - truth.initial_object_in_torso.translation_m[2]
 }
 
+/// Retries of a wall-clock grasp that a machine stall ended in StaleRobotState.
+pub const STALL_RETRIES: u32 = 2;
+
 fn state_of(status: &ExecutorStatus) -> ExecutorState {
     ExecutorState::from_u32(status.state).unwrap_or(ExecutorState::Fault)
 }
@@ -671,13 +674,13 @@ impl Stack {
         }
     }
 
-    /// [`Stack::run_grasp`], once more after a fresh simulator if a wall-clock grasp ended in
-    /// StaleRobotState. On a shared 2-core machine a stall can starve `bdg-sim` and `bdg-rt`
-    /// together, and the executor's first cycles after it may find no new state twice: a true
-    /// stale state, but not the fault a test injected. The world is then wherever the broken
-    /// grasp left the box, so the retry restarts the simulator (a fresh world, the re-attach
-    /// path `killing_the_simulator_…` proves) and re-arms. Returns the result and the number of
-    /// retries (0 or 1); lock-step grasps are never retried.
+    /// [`Stack::run_grasp`], again after a fresh simulator if a wall-clock grasp ended in
+    /// StaleRobotState, up to [`STALL_RETRIES`] times. On a shared 2-core machine a stall can
+    /// starve `bdg-sim` and `bdg-rt` together, and the executor's first cycles after it may
+    /// find no new state twice: a true stale state, but not the fault a test injected. The
+    /// world is then wherever the broken grasp left the box, so a retry restarts the simulator
+    /// (a fresh world, the re-attach path `killing_the_simulator_…` proves) and re-arms. Returns
+    /// the result and the number of retries; lock-step grasps are never retried.
     pub fn run_grasp_retrying_a_stall(
         &mut self,
         timeout_s: f64,
@@ -686,24 +689,28 @@ impl Stack {
         if !self.options.lock_step && self.fault_is(ReasonCode::StaleRobotState) {
             self.rearm_and_wait();
         }
-        let first = self.run_grasp(timeout_s, settle_s);
-        let stale = first.state == ExecutorState::Fault
-            && first.fault.code() == ReasonCode::StaleRobotState;
-        if self.options.lock_step || !stale {
-            return (first, 0);
+        let mut retries = 0;
+        loop {
+            let result = self.run_grasp(timeout_s, settle_s);
+            let stale = result.state == ExecutorState::Fault
+                && result.fault.code() == ReasonCode::StaleRobotState;
+            if self.options.lock_step || !stale || retries == STALL_RETRIES {
+                return (result, retries);
+            }
+            retries += 1;
+            eprintln!(
+                "[{}] the grasp faulted on a stale state ({}): restarting the simulator and \
+                 retrying ({retries} of {STALL_RETRIES})",
+                self.tag, result.fault
+            );
+            self.kill(Proc::Sim);
+            self.restart(Proc::Sim);
+            let from = self.joint_states.len();
+            self.wait_until("the new simulator's state arrives", 15.0, |s| {
+                s.joint_states.len() > from + 25
+            });
+            self.rearm_and_wait();
         }
-        eprintln!(
-            "[{}] the grasp faulted on a stale state ({}): restarting the simulator and retrying once",
-            self.tag, first.fault
-        );
-        self.kill(Proc::Sim);
-        self.restart(Proc::Sim);
-        let from = self.joint_states.len();
-        self.wait_until("the new simulator's state arrives", 15.0, |s| {
-            s.joint_states.len() > from + 25
-        });
-        self.rearm_and_wait();
-        (self.run_grasp(timeout_s, settle_s), 1)
     }
 
     /// The largest force on any closing digit in the newest hand sensing, N.

@@ -45,12 +45,12 @@ fn real_time() -> StackOptions {
     StackOptions::default()
 }
 
-/// " (retried once after a stall)" when a wall-clock grasp needed the retry.
-fn retry_note(retries: u32) -> &'static str {
+/// " (retried N×: …)" when a wall-clock grasp needed retries after a machine stall.
+fn retry_note(retries: u32) -> String {
     if retries > 0 {
-        " (retried once: the first try faulted on a stale state after a stall)"
+        format!(" (retried {retries}×: a try faulted on a stale state after a stall)")
     } else {
-        ""
+        String::new()
     }
 }
 
