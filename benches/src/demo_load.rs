@@ -538,6 +538,7 @@ mod tests {
     fn a_run_succeeds_only_with_exit_zero_and_a_success_line() {
         let mut run = DemoRun {
             index: 1,
+            scene: "default box".to_string(),
             exit_code: Some(0),
             wall_s: 12.0,
             verdict: "SUCCESS — lifted".to_string(),
@@ -560,6 +561,7 @@ mod tests {
             config: PathBuf::new(),
             work_dir: PathBuf::new(),
             run_timeout_s: 60,
+            scenes: Vec::new(),
         };
         let mut ok = run.clone();
         ok.verdict = "SUCCESS".to_string();
