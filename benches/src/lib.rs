@@ -93,6 +93,8 @@ pub struct BenchConfig {
     pub bdg_sim: Option<PathBuf>,
     /// The bdg-record binary (None: the recording rows fail, saying so).
     pub bdg_record: Option<PathBuf>,
+    /// Scenes those runs go through in turn (empty: the default box).
+    pub demo_scenes: Vec<PathBuf>,
 }
 
 impl BenchConfig {
@@ -127,6 +129,7 @@ impl BenchConfig {
             record_cycles: if quick { 150 } else { 1500 },
             bdg_sim: None,
             bdg_record: None,
+            demo_scenes: Vec::new(),
         }
     }
 }
@@ -139,6 +142,7 @@ impl BenchConfig {
             config: self.demo_config.clone(),
             work_dir: raw.to_path_buf(),
             run_timeout_s: 60,
+            scenes: self.demo_scenes.clone(),
         }
     }
 }
