@@ -1,9 +1,10 @@
 //! The foundation's acceptance: the scripted bimanual grasp lifts and holds the 40 × 30 × 25 cm,
-//! 2 kg box with the real `bdg-sim` and `bdg-rt` processes in lock-step, and without the
-//! squeeze and the finger closing the same box is not held; `bdg demo` finds its shipped
-//! configuration from any working directory; and the real-time path (both processes on the
-//! wall clock at 50 Hz, as `bdg demo --scripted` runs for a person) completes the grasp; a
-//! SIGTERM to `bdg` alone stops its children too.
+//! 2 kg box with the real `bdg-sim`, `bdg-rt` and `bdg-perception` processes in lock-step, and
+//! without the squeeze and the finger closing the same box is not held; `bdg demo` finds its
+//! shipped configuration from any working directory; and the real-time path (the processes on
+//! the wall clock at 50 Hz, as `bdg demo --scripted` runs for a person) completes the grasp; in
+//! both, perception sees the object in the simulator's frames; a SIGTERM to `bdg` alone stops
+//! its children too.
 
 use std::os::unix::process::CommandExt;
 use std::path::Path;
@@ -92,10 +93,28 @@ fn assert_lifted_and_held(code: i32, stdout: &str) {
     assert!(lifted_m(line) >= 0.05, "{line}");
 }
 
+/// `bdg demo` started bdg-perception, which saw the box in a simulator frame: a valid cloud of
+/// the full 2048 points.
+fn assert_perception_saw_the_object(stdout: &str) {
+    assert!(
+        stdout.contains("starting bdg-sim, bdg-rt and bdg-perception"),
+        "perception is started by default:\n{stdout}"
+    );
+    let line = stdout
+        .lines()
+        .find(|line| line.contains("perception sees the object"))
+        .unwrap_or_else(|| panic!("no cloud reported:\n{stdout}"));
+    assert!(
+        line.contains(": 2048 points from") && line.contains("(Some(Valid))"),
+        "{line}"
+    );
+}
+
 #[test]
 fn scripted_grasp_lifts_and_holds_the_box_across_real_processes_in_lock_step() {
     let (code, stdout) = Demo::lock_step("full", &[]).run();
     assert_lifted_and_held(code, &stdout);
+    assert_perception_saw_the_object(&stdout);
 }
 
 #[test]
@@ -144,6 +163,7 @@ fn scripted_grasp_lifts_and_holds_the_box_in_real_time() {
     .run();
     assert!(stdout.contains("(real time,"), "{stdout}");
     assert_lifted_and_held(code, &stdout);
+    assert_perception_saw_the_object(&stdout);
 }
 
 /// Pids of the running processes whose parent is `parent`.
@@ -193,12 +213,12 @@ fn sigterm_to_bdg_alone_stops_and_reaps_its_children() {
     let started = Instant::now();
     let children = loop {
         let children = children_of(pid);
-        if children.len() >= 2 {
+        if children.len() >= 3 {
             break children;
         }
         assert!(
             started.elapsed() < Duration::from_secs(30),
-            "bdg started no bdg-sim and bdg-rt in 30 s"
+            "bdg started no bdg-sim, bdg-rt and bdg-perception in 30 s"
         );
         std::thread::sleep(Duration::from_millis(50));
     };

@@ -1010,9 +1010,9 @@ fn cycle_rate(stack: &Stack, from_ns: u64, to_ns: u64) -> (f64, f64, u64) {
 fn killing_perception_mid_grasp_leaves_the_50_hz_loop_alone_and_it_reattaches() {
     let _guard = one_at_a_time();
     let wall = Instant::now();
-    // Perception is the subject here, not the robot state: the simulator renders the camera in
-    // its own loop (12–30 ms a frame on a 2-core VM), so allow 5 stale cycles (100 ms) rather
-    // than 2, and a stall of the machine cannot pass for a perception effect.
+    // Perception is the subject here, not the robot state: allow 5 stale cycles (100 ms) rather
+    // than 2, so a stall of the machine cannot pass for a perception effect. (The simulator's
+    // camera renders on a thread of its own and never delays a state.)
     let mut stack = Stack::start(
         "perception-kill",
         StackOptions {

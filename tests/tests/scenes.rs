@@ -1,7 +1,7 @@
-//! Every shipped scene is grasped: `bdg demo --scripted --lock-step --scene S` across the real
-//! `bdg-sim` and `bdg-rt` processes succeeds (object lifted ≥ 5 cm and held 2 s, executor
-//! Done) for each `.toml` in `tools/sim/scenes/` — every object kind, boxes at yaws up to ±45°
-//! — so a scene added there is covered without touching this file.
+//! Every shipped scene is grasped: `bdg demo --scripted --lock-step --no-perception --scene S`
+//! across the real `bdg-sim` and `bdg-rt` processes succeeds (object lifted ≥ 5 cm and held 2 s,
+//! executor Done) for each `.toml` in `tools/sim/scenes/` — every object kind, boxes at yaws up
+//! to ±45° — so a scene added there is covered without touching this file.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -50,8 +50,16 @@ fn the_scripted_grasp_lifts_and_holds_the_object_of_every_shipped_scene_in_lock_
             .to_owned();
         let started = Instant::now();
         let mut command = Command::new(binary("bdg"));
+        // The grasp is the subject, and the scripted grasp does not use the cloud: without
+        // perception no frame is rendered (a vessel's frame takes 90-190 ms here, 5× the demo).
         command
-            .args(["demo", "--scripted", "--lock-step", "--prefix"])
+            .args([
+                "demo",
+                "--scripted",
+                "--lock-step",
+                "--no-perception",
+                "--prefix",
+            ])
             .arg(unique_prefix(&stem))
             .arg("--config")
             .arg(&config)

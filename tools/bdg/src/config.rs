@@ -28,6 +28,8 @@ pub const SHIPPED_CONFIG_NAME: &str = "built-in (config/bdg.toml as shipped)";
 pub struct LaunchSection {
     /// Core the simulator is pinned to.
     pub sim_core: Option<usize>,
+    /// Core the simulator's camera render thread (SCHED_OTHER) is pinned to.
+    pub camera_core: Option<usize>,
     /// Core the executor is pinned to.
     pub rt_core: Option<usize>,
     /// Core the perception process is pinned to.

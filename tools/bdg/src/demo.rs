@@ -98,6 +98,9 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     if let Some(core) = config.launch.sim_core {
         sim_args.extend(["--core".to_string(), core.to_string()]);
     }
+    if let Some(core) = config.launch.camera_core {
+        sim_args.extend(["--camera-core".to_string(), core.to_string()]);
+    }
     if let Some(priority) = config.launch.sim_fifo_priority {
         sim_args.extend(["--fifo-priority".to_string(), priority.to_string()]);
     }
@@ -120,10 +123,15 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         "real time"
     };
     println!("bdg demo: configuration: {config_name}");
-    println!("bdg demo: starting bdg-sim and bdg-rt ({mode}, services under '{prefix}')");
+    let processes = if args.no_perception {
+        "bdg-sim and bdg-rt"
+    } else {
+        "bdg-sim, bdg-rt and bdg-perception"
+    };
+    println!("bdg demo: starting {processes} ({mode}, services under '{prefix}')");
     supervisor.spawn("bdg-sim", &sim_args)?;
     supervisor.spawn("bdg-rt", &rt_args)?;
-    if args.perception {
+    if !args.no_perception {
         let mut perception_args = vec![
             "--prefix".to_string(),
             prefix.clone(),

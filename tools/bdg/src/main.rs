@@ -64,10 +64,10 @@ pub struct DemoArgs {
     /// Give up after this much wall-clock time, s.
     #[arg(long, default_value_t = 120.0)]
     pub wall_timeout_s: f64,
-    /// Also start bdg-perception and report the object cloud it sees (the scripted grasp
-    /// does not need it).
+    /// Do not start bdg-perception (debugging; by default it runs and the demo reports the
+    /// object cloud it sees, though the scripted grasp does not use it).
     #[arg(long)]
-    pub perception: bool,
+    pub no_perception: bool,
     /// Vendor URDF for bdg-rt instead of the project's own model.
     #[arg(long)]
     pub urdf: Option<PathBuf>,

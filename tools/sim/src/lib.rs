@@ -31,16 +31,21 @@
 //! ```
 
 pub mod camera;
+pub mod camera_stream;
 mod convert;
 pub mod error;
 pub mod fault;
+pub mod handoff;
 mod object;
 pub mod robot;
 pub mod scene;
 pub mod sensing;
 mod world;
 
-pub use camera::{CameraConfig, CameraStats};
+pub use camera::{CameraConfig, CameraRenderer, CameraScene, CameraSnapshot, CameraStats};
+pub use camera_stream::{
+    CameraReport, CameraStream, CameraStreamConfig, FrameOffer, FrameSchedule,
+};
 pub use error::{CommandError, SimError};
 pub use fault::{FaultError, FaultInjector};
 pub use robot::OWN_URDF;

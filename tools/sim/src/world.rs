@@ -10,7 +10,7 @@ use shm_schema::{
     ObjectTruth, RgbdFrame, Side, DOF, HAND_DOF, TAXELS_PER_HAND,
 };
 
-use crate::camera::{CameraStats, HeadCamera};
+use crate::camera::{CameraMount, CameraRenderer, CameraScene, CameraSnapshot, CameraStats};
 use crate::convert::{from_pose, from_vector, to_wire_pose};
 use crate::error::{CommandError, SimError};
 use crate::object::{build_table, ObjectBody};
@@ -25,7 +25,11 @@ pub struct SimWorld {
     object: ObjectBody,
     roles: Vec<ColliderRole>,
     sensing: Sensing,
-    camera: HeadCamera,
+    camera_mount: CameraMount,
+    camera_scene: CameraScene,
+    /// The renderer and snapshot of [`Self::render_camera`] (a camera thread has its own).
+    camera: CameraRenderer,
+    camera_snapshot: CameraSnapshot,
     scene: SceneConfig,
     dt_s: f64,
     sim_time_s: f64,
@@ -83,14 +87,20 @@ impl SimWorld {
                 "no link named {mount} for the head camera (camera.mount_link)"
             ))
         })?;
-        let camera = HeadCamera::new(&scene.camera, mount_body, link_in_body)?;
+        let camera = CameraRenderer::new(&scene.camera)?;
+        let camera_mount = CameraMount::new(&scene.camera, mount_body, link_in_body);
+        let camera_scene = CameraScene::new(&physics, &roles, mount_body);
+        let camera_snapshot = CameraSnapshot::new(&camera_scene);
         let world = SimWorld {
             physics,
             robot,
             object,
             roles,
             sensing,
+            camera_mount,
+            camera_scene,
             camera,
+            camera_snapshot,
             scene,
             dt_s,
             sim_time_s: 0.0,
@@ -350,23 +360,56 @@ impl SimWorld {
     /// Renders the head camera's view of the world now into `frame`: image size, intrinsics,
     /// `camera_in_torso`, RGB and depth (see [`crate::camera`]). Leaves the header alone. Keeps
     /// the ground-truth mask and noise-free depth ([`Self::camera_object_mask`],
-    /// [`Self::camera_depth_truth_m`]). Allocates only on the first call.
+    /// [`Self::camera_depth_truth_m`]). The depth noise of the k-th call is noise frame k.
+    /// Allocates only on the first call.
     pub fn render_camera(&mut self, frame: &mut RgbdFrame) -> CameraStats {
         let camera_in_torso = self.camera_in_torso();
-        self.camera
-            .render(&self.physics, &self.roles, &camera_in_torso, frame)
+        self.camera_snapshot.fill(
+            &self.camera_scene,
+            &self.physics,
+            camera_in_torso,
+            self.sim_time_s,
+        );
+        self.camera_snapshot.noise_frame = self.camera.frames_rendered();
+        self.camera.render(&self.camera_snapshot, frame)
+    }
+
+    /// A snapshot of the camera's view now (allocates: make one, then refill it with
+    /// [`Self::snapshot_camera`]). Its `seq`, `stamp_ns` and `noise_frame` are 0.
+    pub fn camera_snapshot(&self) -> CameraSnapshot {
+        let mut snapshot = CameraSnapshot::new(&self.camera_scene);
+        self.snapshot_camera(&mut snapshot);
+        snapshot
+    }
+
+    /// Writes where the camera and every collider it can see are now, and the simulated time,
+    /// into `out`, without allocating (unless `out` was made for another world). Leaves `seq`,
+    /// `stamp_ns` and `noise_frame` to the caller.
+    pub fn snapshot_camera(&self, out: &mut CameraSnapshot) {
+        out.fill(
+            &self.camera_scene,
+            &self.physics,
+            self.camera_in_torso(),
+            self.sim_time_s,
+        );
+    }
+
+    /// A renderer of this world's camera, for another thread: the same settings, no frame
+    /// rendered yet.
+    pub fn camera_renderer(&self) -> CameraRenderer {
+        self.camera.fresh()
     }
 
     /// The camera's optical frame (z forward, x right, y down) in the torso frame now.
     pub fn camera_in_torso(&self) -> Isometry3<f64> {
-        let body = self.robot.bodies[self.camera.mount_body()].handle;
+        let body = self.robot.bodies[self.camera_mount.body].handle;
         let body_pose = self
             .physics
             .bodies
             .get(body)
             .map(|b| from_pose(b.position()))
             .unwrap_or_else(Isometry3::identity);
-        self.camera.optical_in_torso(&body_pose)
+        self.camera_mount.optical_in_torso(&body_pose)
     }
 
     /// The camera's intrinsics.

@@ -1,7 +1,8 @@
 //! `bdg-sim` schedules itself: on the wall clock SCHED_FIFO (default 70, below bdg-rt's 80) with
 //! locked memory when permitted, as read from outside with sched_getscheduler(2) and
 //! /proc/<pid>/status; SCHED_OTHER with `--fifo-priority 0` and in lock-step. Without the
-//! permission (not root) it must say so and run as a normal process.
+//! permission (not root) it must say so and run as a normal process. Its camera render thread
+//! runs SCHED_OTHER whatever the loop runs, on the core `--camera-core` names.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -32,9 +33,42 @@ impl Drop for StopOnDrop {
 struct Seen {
     policy: i32,
     priority: i32,
+    /// Cores the main thread may run on.
+    cores: Vec<usize>,
+    /// Policy and cores of the thread named `bdg-sim-camera`, if there is one.
+    camera_thread: Option<(i32, Vec<usize>)>,
     locked_kib: u64,
     start_line: String,
     warnings: Vec<String>,
+}
+
+/// The cores thread (or process) `tid` may run on.
+fn affinity(tid: libc::pid_t) -> Vec<usize> {
+    // SAFETY: an all-zero cpu_set_t is a valid empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `set` is a valid out-pointer of the size passed.
+    let rc = unsafe { libc::sched_getaffinity(tid, std::mem::size_of_val(&set), &mut set) };
+    assert_eq!(rc, 0, "sched_getaffinity({tid})");
+    // SAFETY: CPU_ISSET reads the set filled above.
+    (0..libc::CPU_SETSIZE as usize)
+        .filter(|&cpu| unsafe { libc::CPU_ISSET(cpu, &set) })
+        .collect()
+}
+
+/// Policy and cores of the thread of `pid` named `name`.
+fn thread_named(pid: libc::pid_t, name: &str) -> Option<(i32, Vec<usize>)> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+    for task in tasks.flatten() {
+        let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+        if comm.trim() != name {
+            continue;
+        }
+        let tid: libc::pid_t = task.file_name().to_string_lossy().parse().ok()?;
+        // SAFETY: a plain query on a thread of a child that is still running.
+        let policy = unsafe { libc::sched_getscheduler(tid) };
+        return Some((policy, affinity(tid)));
+    }
+    None
 }
 
 /// Start bdg-sim with `args`, wait for its start-up line (printed once its scheduling is set),
@@ -46,7 +80,7 @@ fn observe(args: &[&str]) -> Seen {
         shm_schema::monotonic_now_ns() % 1_000_000_000
     );
     let child = Command::new(env!("CARGO_BIN_EXE_bdg-sim"))
-        .args(["--no-camera", "--prefix", &prefix])
+        .args(["--prefix", &prefix])
         .args(args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -81,6 +115,8 @@ fn observe(args: &[&str]) -> Seen {
     // SAFETY: as above; `param` is a valid out-pointer.
     let rc = unsafe { libc::sched_getparam(pid, &mut param) };
     assert_eq!(rc, 0, "sched_getparam on bdg-sim");
+    let cores = affinity(pid);
+    let camera_thread = thread_named(pid, "bdg-sim-camera");
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("proc status");
     let locked_kib = status
         .lines()
@@ -90,6 +126,8 @@ fn observe(args: &[&str]) -> Seen {
     Seen {
         policy,
         priority: param.sched_priority,
+        cores,
+        camera_thread,
         locked_kib,
         start_line,
         warnings,
@@ -108,7 +146,22 @@ fn fifo_permitted() -> bool {
 
 #[test]
 fn on_the_wall_clock_the_simulator_takes_sched_fifo_below_the_executor_and_locks_memory() {
-    let seen = observe(&["--core", "0"]);
+    let seen = observe(&["--core", "0", "--camera-core", "1"]);
+    // The render thread: SCHED_OTHER whatever the loop got, on its own core where there is one.
+    let (camera_policy, camera_cores) = seen.camera_thread.clone().expect("a camera thread");
+    assert_eq!(camera_policy, libc::SCHED_OTHER, "{seen:?}");
+    let two_cores = std::thread::available_parallelism().map_or(1, |n| n.get()) >= 2;
+    if two_cores {
+        assert_eq!(seen.cores, vec![0], "{seen:?}");
+        assert_eq!(camera_cores, vec![1], "{seen:?}");
+        assert!(
+            seen.start_line
+                .contains("render thread core 1, SCHED_OTHER"),
+            "{seen:?}"
+        );
+    } else {
+        eprintln!("NOTICE: one CPU core here: the camera thread's pinning is not checked");
+    }
     if fifo_permitted() {
         assert_eq!(seen.policy, libc::SCHED_FIFO, "{seen:?}");
         assert_eq!(seen.priority, 70, "below bdg-rt's 80: {seen:?}");
@@ -132,17 +185,17 @@ fn on_the_wall_clock_the_simulator_takes_sched_fifo_below_the_executor_and_locks
 #[test]
 fn the_priority_is_a_flag_and_zero_or_lock_step_stays_sched_other() {
     if fifo_permitted() {
-        let seen = observe(&["--fifo-priority", "42"]);
+        let seen = observe(&["--no-camera", "--fifo-priority", "42"]);
         assert_eq!(
             (seen.policy, seen.priority),
             (libc::SCHED_FIFO, 42),
             "{seen:?}"
         );
     }
-    let seen = observe(&["--fifo-priority", "0"]);
+    let seen = observe(&["--no-camera", "--fifo-priority", "0"]);
     assert_eq!(seen.policy, libc::SCHED_OTHER, "{seen:?}");
     // Lock-step waits for an executor that never comes: its scheduling is read meanwhile.
-    let seen = observe(&["--lock-step"]);
+    let seen = observe(&["--no-camera", "--lock-step"]);
     assert_eq!(seen.policy, libc::SCHED_OTHER, "{seen:?}");
     assert_eq!(seen.locked_kib, 0, "{seen:?}");
     let refused = Command::new(env!("CARGO_BIN_EXE_bdg-sim"))

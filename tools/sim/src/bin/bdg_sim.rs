@@ -3,8 +3,12 @@
 //! newest `JointCommand`, either on the wall clock (absolute 20 ms deadlines) or in lock-step with
 //! the executor (one period per command, as fast as both can go). The head camera's `RgbdFrame`
 //! goes out at 15 Hz of simulated time (a phase accumulator over the 50 Hz periods: frames 3 or
-//! 4 periods apart), stamped like the `JointState` of the same physics instant, rendered only
-//! while the frame service has a subscriber.
+//! 4 periods apart), with the seq and stamp of the `JointState` of the physics instant it shows,
+//! rendered only while the frame service has a subscriber. It is rendered on a thread of its own
+//! from a snapshot of that instant (`bdg_sim::camera_stream`): on the wall clock the loop never
+//! waits for it (a frame due while the previous one still renders is skipped and counted); in
+//! lock-step the loop waits for the frame before publishing the state, so a frame is never
+//! skipped and every run gives the same frames.
 //!
 //! It also subscribes `SimFault` (tests and drills) and applies each fault from the next period
 //! on: frozen or missing state, non-finite values, force spikes, dead pads, stuck fingers, a
@@ -27,12 +31,15 @@ use iceoryx2::prelude::*;
 use bdg_model::sched::RtSetup;
 use bdg_model::signal::install_stop_handler;
 use bdg_model::timing::PeriodicTimer;
-use bdg_sim::{FaultInjector, SceneConfig, SimWorld, CONTROL_PERIOD_S};
+use bdg_sim::{
+    CameraStream, CameraStreamConfig, FaultInjector, FrameOffer, SceneConfig, SimWorld,
+    CONTROL_PERIOD_S,
+};
 use shm_schema::ports::{
     open_node_with, EventQos, Ipc, Listener, Notifier, Publisher, SignalHandlingMode, Subscriber,
 };
 use shm_schema::{
-    sim_fault_target, source, HandSense, Header, JointCommand, JointState, ObjectTruth, RgbdFrame,
+    sim_fault_target, source, HandSense, Header, JointCommand, JointState, ObjectTruth,
     ServiceNames, SimFault, Zeroable,
 };
 
@@ -79,76 +86,18 @@ struct Args {
     #[arg(long, value_name = "HZ", default_value_t = 15,
           value_parser = clap::value_parser!(u32).range(1..=50))]
     camera_hz: u32,
+    /// Pin the camera's render thread (SCHED_OTHER) to this CPU core (a warning, not an error,
+    /// if that fails); otherwise the scheduler places it.
+    #[arg(long, value_name = "N")]
+    camera_core: Option<usize>,
+    /// Tests: the render thread holds each frame this much longer, a slow camera (which must
+    /// cost frames, never periods).
+    #[arg(long, value_name = "MS", default_value_t = 0, hide = true)]
+    camera_delay_ms: u64,
 }
 
 /// bdg-sim's SCHED_FIFO priority unless told otherwise: below bdg-rt's 80, above perception.
 const DEFAULT_FIFO_PRIORITY: i32 = 70;
-
-/// The control rate (50 Hz): the camera's phase accumulator counts in these units.
-const CONTROL_RATE_HZ: u32 = (1.0 / CONTROL_PERIOD_S + 0.5) as u32;
-
-/// The head camera's port and schedule.
-struct CameraPort {
-    publisher: Publisher<RgbdFrame>,
-    /// Phase accumulator: +`rate_hz` per period, a frame is due when it reaches
-    /// [`CONTROL_RATE_HZ`] (so frames average exactly `rate_hz`).
-    phase: u32,
-    rate_hz: u32,
-    /// Sequence number of the last frame sent.
-    seq: u64,
-}
-
-impl CameraPort {
-    fn open(node: &Node<Ipc>, names: &ServiceNames, rate_hz: u32) -> Result<Self> {
-        Ok(CameraPort {
-            publisher: Publisher::for_topic(node, names)?,
-            // Due at once: the first state gets a frame.
-            phase: CONTROL_RATE_HZ - rate_hz,
-            rate_hz,
-            seq: 0,
-        })
-    }
-
-    /// Called once per published state (of physics instant `stamp_ns`): renders and sends a
-    /// frame when one is due and someone subscribes. A failed send is counted, not fatal.
-    fn on_period(&mut self, world: &mut SimWorld, stamp_ns: u64, stats: &mut Stats) {
-        self.phase += self.rate_hz;
-        if self.phase < CONTROL_RATE_HZ {
-            return;
-        }
-        self.phase -= CONTROL_RATE_HZ;
-        if self.publisher.subscriber_count() == 0 {
-            stats.camera_frames_unwatched += 1;
-            return;
-        }
-        let seq = self.seq + 1;
-        let started = Instant::now();
-        let sent = self.publisher.publish_in_place(|frame| {
-            world.render_camera(frame);
-            frame.header = Header {
-                seq,
-                stamp_ns,
-                source: source::SIMULATOR,
-                reserved: 0,
-            };
-        });
-        let took = started.elapsed();
-        match sent {
-            Ok(()) => {
-                self.seq = seq;
-                stats.camera_frames += 1;
-                stats.camera_total += took;
-                stats.camera_worst = stats.camera_worst.max(took);
-            }
-            Err(error) => {
-                stats.camera_errors += 1;
-                if stats.camera_errors <= 10 {
-                    tracing::warn!("camera frame {seq} not sent: {error}");
-                }
-            }
-        }
-    }
-}
 
 /// The simulator's ports.
 struct Ports {
@@ -188,15 +137,15 @@ impl Ports {
         Ok(ports)
     }
 
-    /// Publishes the world's state as period `seq`, shaped by the active faults, and wakes the
-    /// executor when a robot-state stream went out. Returns the stamp and whether it notified.
+    /// Publishes the world's state with `header` (its period's seq and stamp), shaped by the
+    /// active faults, and wakes the executor when a robot-state stream went out. Returns whether
+    /// it notified.
     fn publish(
         &self,
         world: &SimWorld,
-        seq: u64,
+        header: Header,
         faults: &mut FaultInjector,
-    ) -> Result<(u64, bool)> {
-        let header = Header::now(seq, source::SIMULATOR);
+    ) -> Result<bool> {
         let mut robot_state_sent = false;
         if faults.publishes(sim_fault_target::JOINT_STATE) {
             self.joint_state.publish_in_place(|state| {
@@ -221,7 +170,7 @@ impl Ports {
         if robot_state_sent {
             self.state_ready.notify()?;
         }
-        Ok((header.stamp_ns, robot_state_sent))
+        Ok(robot_state_sent)
     }
 
     /// Takes every `SimFault` that arrived (all of them, in order: a Clear followed by a new
@@ -254,16 +203,13 @@ impl Ports {
     /// can take tens of milliseconds on a busy machine; done lazily inside the first publish it
     /// would delay the second state by as much, and an executor already running takes a state
     /// two periods late as stale.
-    fn connect(&self, camera: Option<&CameraPort>) -> Result<()> {
+    fn connect(&self) -> Result<()> {
         self.joint_state.update_connections()?;
         self.hand_sense.update_connections()?;
         self.object_truth.update_connections()?;
         self.command.update_connections()?;
         self.faults.update_connections()?;
         self.state_ready.update_connections()?;
-        if let Some(camera) = camera {
-            camera.publisher.update_connections()?;
-        }
         Ok(())
     }
 
@@ -304,11 +250,6 @@ struct Stats {
     wake_worst_period: u64,
     step_total: Duration,
     step_worst: Duration,
-    camera_frames: u64,
-    camera_frames_unwatched: u64,
-    camera_errors: u64,
-    camera_total: Duration,
-    camera_worst: Duration,
 }
 
 /// Takes the newest command, if any, into the world. Returns the command's `state_seq`.
@@ -381,9 +322,44 @@ fn wait_for_executor(ports: &Ports, stop: &AtomicBool) -> Result<bool> {
     Ok(false)
 }
 
+/// Lock-step: the frame due at this state (if any) is rendered before the state goes out, so
+/// whoever reads state `seq` finds its frame already published, and no frame is ever skipped.
+fn publish_lock_step(
+    ports: &Ports,
+    camera: &mut Option<CameraStream>,
+    world: &SimWorld,
+    seq: u64,
+    faults: &mut FaultInjector,
+) -> Result<bool> {
+    let header = Header::now(seq, source::SIMULATOR);
+    if let Some(camera) = camera.as_mut() {
+        if camera.on_state(world, seq, header.stamp_ns)? == FrameOffer::HandedOver {
+            camera.wait_rendered()?;
+        }
+    }
+    ports.publish(world, header, faults)
+}
+
+/// On the wall clock: the state goes out first, then the frame due at it (if any) is handed to
+/// the render thread, never waited for.
+fn publish_real_time(
+    ports: &Ports,
+    camera: &mut Option<CameraStream>,
+    world: &SimWorld,
+    seq: u64,
+    faults: &mut FaultInjector,
+) -> Result<()> {
+    let header = Header::now(seq, source::SIMULATOR);
+    ports.publish(world, header, faults)?;
+    if let Some(camera) = camera.as_mut() {
+        camera.on_state(world, seq, header.stamp_ns)?;
+    }
+    Ok(())
+}
+
 fn run_lock_step(
     ports: &Ports,
-    camera: &mut Option<CameraPort>,
+    camera: &mut Option<CameraStream>,
     world: &mut SimWorld,
     faults: &mut FaultInjector,
     args: &Args,
@@ -399,12 +375,9 @@ fn run_lock_step(
     let timeout = Duration::from_millis(args.lock_step_timeout_ms.max(1));
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
-    ports.connect(camera.as_ref())?;
+    ports.connect()?;
     listener.try_drain()?;
-    let (stamp_ns, mut notified) = ports.publish(world, seq, faults)?;
-    if let Some(camera) = camera.as_mut() {
-        camera.on_period(world, stamp_ns, stats);
-    }
+    let mut notified = publish_lock_step(ports, camera, world, seq, faults)?;
     loop {
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
             return Ok(());
@@ -448,12 +421,7 @@ fn run_lock_step(
         seq += 1;
         // Wake-ups that arrive late belong to an old state.
         listener.try_drain()?;
-        let (stamp_ns, sent) = ports.publish(world, seq, faults)?;
-        notified = sent;
-        // Rendered while the executor works on the state just sent.
-        if let Some(camera) = camera.as_mut() {
-            camera.on_period(world, stamp_ns, stats);
-        }
+        notified = publish_lock_step(ports, camera, world, seq, faults)?;
         faults.end_period();
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
@@ -465,7 +433,7 @@ fn run_lock_step(
 
 fn run_real_time(
     ports: &Ports,
-    camera: &mut Option<CameraPort>,
+    camera: &mut Option<CameraStream>,
     world: &mut SimWorld,
     faults: &mut FaultInjector,
     args: &Args,
@@ -474,13 +442,10 @@ fn run_real_time(
 ) -> Result<()> {
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
-    ports.connect(camera.as_ref())?;
-    // Deadlines count from the first state, whatever sending it (and its frame) costs.
+    ports.connect()?;
+    // Deadlines count from the first state, whatever sending it costs.
     let mut timer = PeriodicTimer::new(Duration::from_secs_f64(CONTROL_PERIOD_S));
-    let (stamp_ns, _) = ports.publish(world, seq, faults)?;
-    if let Some(camera) = camera.as_mut() {
-        camera.on_period(world, stamp_ns, stats);
-    }
+    publish_real_time(ports, camera, world, seq, faults)?;
     loop {
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
             return Ok(());
@@ -496,11 +461,7 @@ fn run_real_time(
         take_newest_command(ports, world, &mut command, stats)?;
         step(world, stats)?;
         seq += 1;
-        let (stamp_ns, _) = ports.publish(world, seq, faults)?;
-        // After the state is out, so the frame never delays it.
-        if let Some(camera) = camera.as_mut() {
-            camera.on_period(world, stamp_ns, stats);
-        }
+        publish_real_time(ports, camera, world, seq, faults)?;
         faults.end_period();
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
@@ -549,10 +510,20 @@ fn main() -> Result<()> {
     let stop = install_stop_handler().context("cannot install the SIGINT/SIGTERM handler")?;
     let mut world = SimWorld::new(scene).context("cannot build the simulated world")?;
     let ports = Ports::open(names, args.lock_step)?;
+    // Before the loop's scheduling is set, which the render thread must not inherit.
     let mut camera = if args.no_camera {
         None
     } else {
-        Some(CameraPort::open(&ports.node, &ports.names, args.camera_hz)?)
+        let config = CameraStreamConfig {
+            core: args.camera_core,
+            extra_delay: Duration::from_millis(args.camera_delay_ms),
+        };
+        let stream = CameraStream::spawn(&world, &ports.names, args.camera_hz, config)
+            .context("cannot start the camera")?;
+        for warning in stream.warnings() {
+            eprintln!("bdg-sim: warning: {warning}");
+        }
+        Some(stream)
     };
     // After the world and the ports exist, so their memory is locked too.
     let rt_report = rt_setup(&args).apply();
@@ -571,10 +542,13 @@ fn main() -> Result<()> {
         world.physics_rate_hz(),
         world.scene().physics.solver_iterations,
         CONTROL_PERIOD_S * 1e3,
-        if camera.is_some() {
-            format!("{} Hz when subscribed", args.camera_hz)
-        } else {
-            "off".to_owned()
+        match &camera {
+            Some(stream) => format!(
+                "{} Hz when subscribed (render thread {})",
+                args.camera_hz,
+                stream.placement()
+            ),
+            None => "off".to_owned(),
         },
         ports.names.prefix(),
         rt_report.placement(),
@@ -629,20 +603,23 @@ fn main() -> Result<()> {
         faults.injected(),
         faults.rejected(),
     );
-    if camera.is_some() {
-        let mean_ms = if stats.camera_frames > 0 {
-            stats.camera_total.as_secs_f64() * 1e3 / stats.camera_frames as f64
-        } else {
-            0.0
-        };
+    if let Some(stream) = camera {
+        let report = stream.finish();
         eprintln!(
-            "bdg-sim: camera {} frames sent (render + send {:.2} ms mean, {:.2} ms worst), {} due \
-             without a subscriber, {} failed",
-            stats.camera_frames,
-            mean_ms,
-            stats.camera_worst.as_secs_f64() * 1e3,
-            stats.camera_frames_unwatched,
-            stats.camera_errors,
+            "bdg-sim: camera {} frames sent, {} skipped (render thread busy), {} without a \
+             subscriber, {} failed, of {} due; render + send {:.2} ms mean, {:.2} ms worst{}",
+            report.sent,
+            report.skipped_busy,
+            report.unwatched,
+            report.failed,
+            report.due,
+            report.render_mean_ms,
+            report.render_worst_ms,
+            if report.thread_died {
+                "; the render thread died"
+            } else {
+                ""
+            },
         );
     }
     result
