@@ -435,7 +435,8 @@ impl Pose {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 pub struct RgbdFrame {
-    /// Header.
+    /// Header; `seq` and `stamp_ns` are those of the JointState of the physics instant shown
+    /// (from the simulator: 3 or 4 states apart at 15 Hz, more where a frame was skipped).
     pub header: Header,
     /// Width, px (≤ [`IMAGE_WIDTH`]).
     pub width: u32,

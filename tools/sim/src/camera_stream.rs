@@ -258,6 +258,25 @@ impl CameraStream {
 /// What the render thread reports once ready: its placement and warnings, or why it cannot run.
 type Ready = Result<(String, Vec<String>), CameraStreamError>;
 
+/// Keeps SIGINT and SIGTERM off the calling thread: they must reach the loop's thread, whose
+/// waits they interrupt (a process signal goes to any thread that does not block it).
+fn block_stop_signals() -> std::io::Result<()> {
+    // SAFETY: sigset_t is plain data, initialised by sigemptyset before use; pthread_sigmask
+    // only changes the calling thread's mask.
+    let rc = unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, std::ptr::null_mut())
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc))
+    }
+}
+
 /// Drops the calling thread to SCHED_OTHER (threads inherit their creator's policy).
 fn become_sched_other() -> std::io::Result<()> {
     let param = libc::sched_param { sched_priority: 0 };
@@ -278,6 +297,11 @@ fn render_thread(
 ) -> RenderCounts {
     let mut counts = RenderCounts::default();
     let mut warnings = Vec::new();
+    if let Err(error) = block_stop_signals() {
+        warnings.push(format!(
+            "camera thread could not block SIGINT/SIGTERM: {error}"
+        ));
+    }
     if let Err(error) = become_sched_other() {
         warnings.push(format!(
             "camera thread could not drop to SCHED_OTHER: {error}"

@@ -14,8 +14,12 @@
 //! [`SimWorld::apply_command`] validates and takes a `JointCommand`; the `fill_*` methods write
 //! `JointState` (measured q, dq and the servo torque), `HandSense` (contact forces per actuator,
 //! taxels: see [`sensing`]) and `ObjectTruth`. [`SimWorld::render_camera`] ray-casts the head
-//! camera's `RgbdFrame` (see [`camera`]: about 6 ms per 640×480 frame on one core) and keeps the
-//! ground-truth object mask. [`FaultInjector`] applies the `SimFault`s tests send (frozen,
+//! camera's `RgbdFrame` (see [`camera`]: about 6 ms per 640×480 frame of a box on one core,
+//! 90–190 ms of a barrel, bucket or basin, cylinders and convex hulls that parry ray-casts by
+//! GJK where a box or a ball is analytic) and keeps the ground-truth
+//! object mask; [`CameraStream`] does the same on a thread of its own from a
+//! [`CameraSnapshot`] of one physics instant, so the 50 Hz loop never waits for a frame.
+//! [`FaultInjector`] applies the `SimFault`s tests send (frozen,
 //! missing or non-finite state, force spikes, dead pads, stuck fingers, a slipping object; see
 //! [`fault`]). Everything is deterministic for a given scene and command sequence
 //! (the depth noise for a given seed and frame count).

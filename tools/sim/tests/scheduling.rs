@@ -35,8 +35,8 @@ struct Seen {
     priority: i32,
     /// Cores the main thread may run on.
     cores: Vec<usize>,
-    /// Policy and cores of the thread named `bdg-sim-camera`, if there is one.
-    camera_thread: Option<(i32, Vec<usize>)>,
+    /// The thread named `bdg-sim-camera`, if there is one.
+    camera_thread: Option<ThreadSeen>,
     locked_kib: u64,
     start_line: String,
     warnings: Vec<String>,
@@ -55,8 +55,17 @@ fn affinity(tid: libc::pid_t) -> Vec<usize> {
         .collect()
 }
 
-/// Policy and cores of the thread of `pid` named `name`.
-fn thread_named(pid: libc::pid_t, name: &str) -> Option<(i32, Vec<usize>)> {
+/// What the kernel says about one thread.
+#[derive(Clone, Debug)]
+struct ThreadSeen {
+    policy: i32,
+    cores: Vec<usize>,
+    /// Signals it blocks (`SigBlk` of /proc/<pid>/task/<tid>/status; bit n−1 is signal n).
+    blocked_signals: u64,
+}
+
+/// The thread of `pid` named `name`.
+fn thread_named(pid: libc::pid_t, name: &str) -> Option<ThreadSeen> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
     for task in tasks.flatten() {
         let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
@@ -66,7 +75,16 @@ fn thread_named(pid: libc::pid_t, name: &str) -> Option<(i32, Vec<usize>)> {
         let tid: libc::pid_t = task.file_name().to_string_lossy().parse().ok()?;
         // SAFETY: a plain query on a thread of a child that is still running.
         let policy = unsafe { libc::sched_getscheduler(tid) };
-        return Some((policy, affinity(tid)));
+        let status = std::fs::read_to_string(task.path().join("status")).unwrap_or_default();
+        let blocked_signals = status
+            .lines()
+            .find_map(|line| line.strip_prefix("SigBlk:"))
+            .and_then(|hex| u64::from_str_radix(hex.trim(), 16).ok())?;
+        return Some(ThreadSeen {
+            policy,
+            cores: affinity(tid),
+            blocked_signals,
+        });
     }
     None
 }
@@ -147,13 +165,18 @@ fn fifo_permitted() -> bool {
 #[test]
 fn on_the_wall_clock_the_simulator_takes_sched_fifo_below_the_executor_and_locks_memory() {
     let seen = observe(&["--core", "0", "--camera-core", "1"]);
-    // The render thread: SCHED_OTHER whatever the loop got, on its own core where there is one.
-    let (camera_policy, camera_cores) = seen.camera_thread.clone().expect("a camera thread");
-    assert_eq!(camera_policy, libc::SCHED_OTHER, "{seen:?}");
+    // The render thread: SCHED_OTHER whatever the loop got, on its own core where there is one,
+    // and deaf to SIGINT/SIGTERM, which must wake the loop's thread.
+    let camera = seen.camera_thread.clone().expect("a camera thread");
+    assert_eq!(camera.policy, libc::SCHED_OTHER, "{seen:?}");
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        let bit = 1u64 << (signal - 1);
+        assert_ne!(camera.blocked_signals & bit, 0, "signal {signal}: {seen:?}");
+    }
     let two_cores = std::thread::available_parallelism().map_or(1, |n| n.get()) >= 2;
     if two_cores {
         assert_eq!(seen.cores, vec![0], "{seen:?}");
-        assert_eq!(camera_cores, vec![1], "{seen:?}");
+        assert_eq!(camera.cores, vec![1], "{seen:?}");
         assert!(
             seen.start_line
                 .contains("render thread core 1, SCHED_OTHER"),
