@@ -441,6 +441,9 @@ pub struct RgbdFrame {
     /// Header; `seq` and `stamp_ns` are those of the JointState of the physics instant shown
     /// (from the simulator: 3 or 4 states apart at 15 Hz, more where a frame was skipped).
     pub header: Header,
+    /// The camera's own count of frames it sent, from 1: a receiver that sees a gap here lost
+    /// frames (the header's seq has gaps by design).
+    pub frame_index: u64,
     /// Width, px (≤ [`IMAGE_WIDTH`]).
     pub width: u32,
     /// Height, px (≤ [`IMAGE_HEIGHT`]).

@@ -35,7 +35,7 @@ pub struct Observed {
     pub joint_states: Vec<JointState>,
     /// (stamp, cycle, state) of every status.
     pub statuses: Vec<(u64, u64, u32)>,
-    /// (seq, CRC of the RGB bytes, CRC of the depth bytes, little-endian) of every frame.
+    /// (frame index, CRC of the RGB bytes, CRC of the depth bytes, little-endian) of every frame.
     pub frames: Vec<(u64, u32, u32)>,
     /// Every byte of frame 2: (rgb, depth little-endian).
     pub frame_2: Option<(Vec<u8>, Vec<u8>)>,
@@ -72,11 +72,11 @@ pub fn observe(prefix: &str, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<O
                 .for_each_new(|f| {
                     let depth = depth_bytes(f);
                     seen.frames.push((
-                        f.header.seq,
+                        f.frame_index,
                         crc32fast::hash(&f.rgb),
                         crc32fast::hash(&depth),
                     ));
-                    if f.header.seq == 2 {
+                    if f.frame_index == 2 {
                         seen.frame_2 = Some((f.rgb.to_vec(), depth));
                     }
                 })

@@ -17,7 +17,7 @@ use crate::{topics, RecordError};
 pub struct RawMessage {
     /// Log time: the message's header stamp, CLOCK_MONOTONIC ns.
     pub log_time: u64,
-    /// MCAP sequence (the header seq, truncated to 32 bits).
+    /// MCAP sequence (the header seq, the frame index on camera channels; 32 bits).
     pub sequence: u32,
     /// The encoded message.
     pub data: Vec<u8>,

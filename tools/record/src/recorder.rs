@@ -253,7 +253,7 @@ impl Receiver {
         })?;
         each(&ports.fault, |s| send(7, s.header.seq, Item::Fault(*s)))?;
         each(&ports.frame, |s| {
-            send(8, s.header.seq, Item::Frame(boxed_frame(s)))
+            send(8, s.frame_index, Item::Frame(boxed_frame(s)))
         })?;
         each(&ports.cloud, |s| {
             send(9, s.header.seq, Item::Cloud(Box::new(*s)))

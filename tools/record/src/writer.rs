@@ -232,7 +232,8 @@ impl Writer {
             )?,
             Item::Frame(frame) => {
                 let frame = &*frame;
-                let (stamp, seq) = (frame.header.stamp_ns, frame.header.seq);
+                // Sequence: the camera's frame index (the header's seq skips states by design).
+                let (stamp, seq) = (frame.header.stamp_ns, frame.frame_index);
                 self.write_proto(topics::CAMERA_RGB, stamp, seq, &visual::rgb_image(frame))?;
                 self.write_proto(
                     topics::CAMERA_DEPTH,

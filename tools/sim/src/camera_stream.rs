@@ -350,6 +350,8 @@ fn render_thread(
         let started = Instant::now();
         let sent = publisher.publish_in_place(|frame| {
             renderer.render(snapshot, frame);
+            // A frame that fails to send leaves no gap: the next one takes its index.
+            frame.frame_index = counts.sent + 1;
             frame.header = Header {
                 seq: snapshot.seq,
                 stamp_ns: snapshot.stamp_ns,
