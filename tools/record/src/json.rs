@@ -135,6 +135,7 @@ pub fn executor_status(status: &ExecutorStatus) -> Value {
         "candidates_refused": status.candidates_refused,
         "palm_contact_raw": status.palm_contact_raw.to_vec(),
         "carried_load_n": float(status.carried_load_n),
+        "palms_held_apart_m": float(status.palms_held_apart_m),
         "rt_priority": status.rt_priority,
         "cpu_core": status.cpu_core,
         "memory_locked": status.memory_locked,
@@ -444,6 +445,7 @@ pub fn decode_executor_status(bytes: &[u8]) -> Result<ExecutorStatus, DecodeErro
             .ok_or_else(|| error(&format!("palm_contact_raw[{index}]"), "is not a u32"))?;
     }
     status.carried_load_n = f.f64("carried_load_n")?;
+    status.palms_held_apart_m = f.f64("palms_held_apart_m")?;
     status.rt_priority = i32_of("rt_priority")?;
     status.cpu_core = i32_of("cpu_core")?;
     status.memory_locked = f.u32("memory_locked")?;

@@ -136,6 +136,7 @@ fn a_joint_command_and_a_status_come_back_exactly() {
     status.fault = Reason::new(ReasonCode::StaleRobotState, Reason::NO_JOINT, 2.0, 2.0, 9);
     status.candidate_refusals[3] = Reason::new(ReasonCode::AboveLimit, 3, 3.4, 3.18, 8);
     status.carried_load_n = 0.1;
+    status.palms_held_apart_m = 0.21;
     status.cpu_core = -1;
     let value = super::executor_status(&status);
     check(schemas::EXECUTOR_STATUS, &value);

@@ -227,6 +227,11 @@ fn lock_step_frames_come_before_their_state_on_the_15_hz_schedule_with_the_pixel
                     "a frame carries the seq and stamp of its state"
                 );
                 assert_eq!(frame.header.source, source::SIMULATOR);
+                assert_eq!(
+                    frame.frame_index,
+                    seen.len() as u64 + 1,
+                    "the camera counts its frames 1, 2, 3, …"
+                );
                 seen.push((frame.header.seq, frame_hash(&frame)));
             }
             None => assert!(
