@@ -15,7 +15,7 @@ use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
 use bdg_rt::executor::{ExecutorConfig, StageSwitches};
 use bdg_sim::SceneConfig;
-use bdg_tests::inproc::{run_trial, InprocOutcome};
+use bdg_dataset::trial::{run_trial, TrialOutcome};
 use nalgebra::Vector3;
 use shm_schema::{ExecutorState, DOF};
 
@@ -46,11 +46,11 @@ fn config(squeeze: bool, finger_close: bool) -> ExecutorConfig {
     }
 }
 
-fn trial(goal: &[f64; DOF], config: ExecutorConfig) -> InprocOutcome {
+fn trial(goal: &[f64; DOF], config: ExecutorConfig) -> TrialOutcome {
     run_trial(SceneConfig::default(), config, goal, 2.5, 30.0).expect("the trial runs")
 }
 
-fn describe(name: &str, clearance_m: f64, outcome: &InprocOutcome) -> String {
+fn describe(name: &str, clearance_m: f64, outcome: &TrialOutcome) -> String {
     format!(
         "| {name} | {:+.1} mm | {:.1} / {:.1} N | {:.3} m | {:.2} s | {} | {} |",
         clearance_m * 1e3,

@@ -1,14 +1,14 @@
 //! The executor's load check on the real physics: an object too heavy to leave the table is
 //! squeezed and the palms rise along it (held apart, feeling its pull), yet the executor ends
 //! Failed with a no-load reason, never Done; and the same scene at its own mass is carried and
-//! Done. In process, lock-step (`bdg_tests::inproc`): the check is the executor's, the physics
+//! Done. In process, lock-step (`bdg_dataset::trial`): the check is the executor's, the physics
 //! the simulator's, and the outcome is judged from the simulator's truth.
 
 use bdg_model::grasp::{analytic_grasp, ObjectGeometry};
 use bdg_model::RobotModel;
 use bdg_rt::executor::ExecutorConfig;
 use bdg_sim::{SceneConfig, SimWorld};
-use bdg_tests::inproc::run_trial;
+use bdg_dataset::trial::{run_trial, TrialOutcome};
 use bdg_tests::repo_root;
 use shm_schema::{ExecutorState, ObjectTruth, Zeroable};
 
@@ -24,7 +24,7 @@ const SCENES: [&str; 5] = [
 /// Far more than the arms lift with the squeeze's grip: the object stays on the table.
 const TOO_HEAVY_KG: f64 = 25.0;
 
-fn trial(scene: SceneConfig) -> bdg_tests::inproc::InprocOutcome {
+fn trial(scene: SceneConfig) -> TrialOutcome {
     let model = RobotModel::own().expect("own model");
     let config = ExecutorConfig::default();
     let mut truth = ObjectTruth::zeroed();

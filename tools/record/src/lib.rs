@@ -9,6 +9,9 @@
 //! - [`replay`]: the recorded inputs fed to `Executor::step` cycle by cycle, the commands compared
 //!   bit for bit with the recorded ones.
 //!
+//! - [`trial_writer`]: the same recording written from inside one process (trials run without
+//!   the stack's processes).
+//!
 //! [`topics::CHANNELS`] lists every channel once.
 
 pub mod cli;
@@ -21,6 +24,7 @@ pub mod scan;
 pub mod schemas;
 pub mod stats;
 pub mod topics;
+pub mod trial_writer;
 pub mod visual;
 mod writer;
 

@@ -145,7 +145,7 @@ pub(crate) enum Item {
 }
 
 /// A heap copy of a frame in shared memory, made without the 1.5 MB struct ever being on a stack.
-fn boxed_frame(sample: &RgbdFrame) -> Box<RgbdFrame> {
+pub(crate) fn boxed_frame(sample: &RgbdFrame) -> Box<RgbdFrame> {
     let mut slot = Box::<RgbdFrame>::new_uninit();
     // SAFETY: `RgbdFrame: Copy` (plain integers and floats); the source is shared memory and the
     // destination a fresh allocation of the same type, so they cannot overlap, and the copy

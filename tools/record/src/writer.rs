@@ -172,7 +172,7 @@ impl Writer {
         self.write_proto(topics::SCENE, stamp_ns, 0, &update)
     }
 
-    fn take(&mut self, item: Item) -> Result<(), RecordError> {
+    pub(crate) fn take(&mut self, item: Item) -> Result<(), RecordError> {
         let bytes = item_bytes(&item);
         match item {
             Item::Command(c) => self.write_json(
@@ -281,7 +281,7 @@ impl Writer {
         Ok(())
     }
 
-    fn flush_if_due(&mut self) -> Result<(), RecordError> {
+    pub(crate) fn flush_if_due(&mut self) -> Result<(), RecordError> {
         if self.unflushed && self.last_flush.elapsed() >= self.flush_interval {
             self.mcap
                 .flush()
@@ -310,6 +310,14 @@ impl Writer {
             }
             self.flush_if_due()?;
         }
+        self.finish(final_stats)
+    }
+
+    /// Write the summary, sync the file, and report what it holds.
+    pub(crate) fn finish(
+        mut self,
+        mut final_stats: RecorderStats,
+    ) -> Result<RecorderReport, RecordError> {
         self.mcap
             .finish()
             .map_err(|e| self.failed(format!("cannot finish the MCAP: {e}")))?;
