@@ -11,11 +11,11 @@
 
 use std::fmt::Write as _;
 
+use bdg_dataset::trial::{run_trial, TrialOutcome};
 use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
 use bdg_rt::executor::{ExecutorConfig, StageSwitches};
 use bdg_sim::SceneConfig;
-use bdg_dataset::trial::{run_trial, TrialOutcome};
 use nalgebra::Vector3;
 use shm_schema::{ExecutorState, DOF};
 

@@ -4,11 +4,11 @@
 //! Done. In process, lock-step (`bdg_dataset::trial`): the check is the executor's, the physics
 //! the simulator's, and the outcome is judged from the simulator's truth.
 
+use bdg_dataset::trial::{run_trial, TrialOutcome};
 use bdg_model::grasp::{analytic_grasp, ObjectGeometry};
 use bdg_model::RobotModel;
 use bdg_rt::executor::ExecutorConfig;
 use bdg_sim::{SceneConfig, SimWorld};
-use bdg_dataset::trial::{run_trial, TrialOutcome};
 use bdg_tests::repo_root;
 use shm_schema::{ExecutorState, ObjectTruth, Zeroable};
 

@@ -193,12 +193,14 @@ pub fn demonstrate(
             if passed {
                 return;
             }
-            if let Some(cycle) =
-                annotated_cycle([(view.cycle, view.out.state, view.lift_m)])
-            {
+            if let Some(cycle) = annotated_cycle([(view.cycle, view.out.state, view.lift_m)]) {
                 let q = view.joint_state.position_rad;
                 let palms_m = Side::BOTH.map(|side| {
-                    let p = model.arm(side).palm_pose(&arm_q(side, &q)).translation.vector;
+                    let p = model
+                        .arm(side)
+                        .palm_pose(&arm_q(side, &q))
+                        .translation
+                        .vector;
                     [p.x, p.y, p.z]
                 });
                 annotated = Some(AnnotatedGrasp {
@@ -241,7 +243,10 @@ mod tests {
         ];
         assert_eq!(annotated_cycle(cycles), Some(13));
         // Already risen when the lift begins: no annotation.
-        assert_eq!(annotated_cycle([(5, FingerClose, 0.0), (6, Lift, 0.01)]), None);
+        assert_eq!(
+            annotated_cycle([(5, FingerClose, 0.0), (6, Lift, 0.01)]),
+            None
+        );
         // Stages switched off: the first cycle past them.
         assert_eq!(annotated_cycle([(5, Insert, 0.0), (6, Hold, 0.0)]), Some(6));
         // Never got there.

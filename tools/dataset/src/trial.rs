@@ -205,7 +205,8 @@ pub fn run_trial_observed(
             let every = recording.frame_every_cycles;
             let due = cycle == 1 || (every > 0 && (cycle - 1) % every == 0);
             if due {
-                let slot = frame_slot.get_or_insert_with(|| Box::new(core::mem::MaybeUninit::uninit()));
+                let slot =
+                    frame_slot.get_or_insert_with(|| Box::new(core::mem::MaybeUninit::uninit()));
                 let slot = RgbdFrame::zero_in_place(slot);
                 world.render_camera(slot);
                 frames_sent += 1;

@@ -2,16 +2,16 @@
 //! (the dataset's demonstrator steps the executor and the simulator in lock-step itself): the
 //! same writer, channels, encodings and metadata as `bdg-record`, so every reader — `bdg show`,
 //! `bdg replay`, the dataset builder, Python — takes both alike. Messages are written in the
-//! order given; the caller chooses which frames to keep.
+//! order given; the caller chooses which frames to keep. Every stamp is the caller's (the
+//! demonstrator's simulated time), so the same trial gives the same bytes.
 
 use std::fs::File;
 use std::sync::atomic::AtomicU64;
 use std::sync::Arc;
-use std::time::Instant;
 
 use shm_schema::{
-    monotonic_now_ns, ExecutorStatus, GraspSet, HandSense, JointCommand, JointState, ObjectCloud,
-    ObjectTruth, RgbdFrame,
+    ExecutorStatus, GraspSet, HandSense, JointCommand, JointState, ObjectCloud, ObjectTruth,
+    RgbdFrame,
 };
 
 use crate::recorder::{boxed_frame, Item, RecorderOptions, RecorderReport};
@@ -36,7 +36,8 @@ const COUNTED: [&str; 8] = [
 pub struct TrialWriter {
     writer: Writer,
     counts: Vec<ChannelCounts>,
-    started: Instant,
+    /// Log times of the first and the last message written, ns.
+    span_ns: Option<(u64, u64)>,
 }
 
 impl TrialWriter {
@@ -49,17 +50,30 @@ impl TrialWriter {
         let writer = Writer::open(file, options, Arc::new(AtomicU64::new(0)))?;
         Ok(TrialWriter {
             writer,
-            counts: COUNTED.iter().map(|topic| ChannelCounts::new(topic)).collect(),
-            started: Instant::now(),
+            counts: COUNTED
+                .iter()
+                .map(|topic| ChannelCounts::new(topic))
+                .collect(),
+            span_ns: None,
         })
     }
 
-    fn put(&mut self, topic: &'static str, seq: u64, item: Item) -> Result<(), RecordError> {
+    fn put(
+        &mut self,
+        topic: &'static str,
+        seq: u64,
+        stamp_ns: u64,
+        item: Item,
+    ) -> Result<(), RecordError> {
+        let (first, last) = self.span_ns.get_or_insert((stamp_ns, stamp_ns));
+        *first = (*first).min(stamp_ns);
+        *last = (*last).max(stamp_ns);
         if let Some(index) = COUNTED.iter().position(|t| *t == topic) {
             self.counts[index].take(seq);
         }
-        self.writer.take(item)?;
-        self.writer.flush_if_due()
+        // Chunks close by size only (not on a timer as in `bdg-record`), so the same trial
+        // gives the same file; a trial cut short is run again, not recovered.
+        self.writer.take(item)
     }
 
     /// The executor's command of a cycle.
@@ -67,6 +81,7 @@ impl TrialWriter {
         self.put(
             topics::JOINT_COMMAND,
             command.header.seq,
+            command.header.stamp_ns,
             Item::Command(*command),
         )
     }
@@ -76,6 +91,7 @@ impl TrialWriter {
         self.put(
             topics::JOINT_STATE,
             state.header.seq,
+            state.header.stamp_ns,
             Item::State(Box::new(*state)),
         )
     }
@@ -85,6 +101,7 @@ impl TrialWriter {
         self.put(
             topics::HAND_SENSE,
             sense.header.seq,
+            sense.header.stamp_ns,
             Item::Sense(Box::new(*sense)),
         )
     }
@@ -94,6 +111,7 @@ impl TrialWriter {
         self.put(
             topics::EXECUTOR_STATUS,
             status.header.seq,
+            status.header.stamp_ns,
             Item::Status(Box::new(*status)),
         )
     }
@@ -103,18 +121,29 @@ impl TrialWriter {
         self.put(
             topics::OBJECT_TRUTH,
             truth.header.seq,
+            truth.header.stamp_ns,
             Item::Truth(Box::new(*truth)),
         )
     }
 
     /// The goal the trial ran.
     pub fn grasp_set(&mut self, set: &GraspSet) -> Result<(), RecordError> {
-        self.put(topics::GRASP_SET, set.header.seq, Item::Grasp(Box::new(*set)))
+        self.put(
+            topics::GRASP_SET,
+            set.header.seq,
+            set.header.stamp_ns,
+            Item::Grasp(Box::new(*set)),
+        )
     }
 
     /// A camera frame (RGB, depth, calibration, camera pose).
     pub fn frame(&mut self, frame: &RgbdFrame) -> Result<(), RecordError> {
-        self.put(topics::CAMERA_RGB, frame.frame_index, Item::Frame(boxed_frame(frame)))
+        self.put(
+            topics::CAMERA_RGB,
+            frame.frame_index,
+            frame.header.stamp_ns,
+            Item::Frame(boxed_frame(frame)),
+        )
     }
 
     /// An object cloud perception made.
@@ -122,15 +151,18 @@ impl TrialWriter {
         self.put(
             topics::OBJECT_CLOUD,
             cloud.header.seq,
+            cloud.header.stamp_ns,
             Item::Cloud(Box::new(*cloud)),
         )
     }
 
     /// Write the final counts and the summary, and sync the file.
     pub fn finish(mut self) -> Result<RecorderReport, RecordError> {
+        // Stamped with the trial's own times, so a trial recorded twice is the same file.
+        let (first, last) = self.span_ns.unwrap_or((0, 0));
         let stats = RecorderStats {
-            stamp_ns: monotonic_now_ns(),
-            elapsed_s: self.started.elapsed().as_secs_f64(),
+            stamp_ns: last,
+            elapsed_s: (last - first) as f64 * 1e-9,
             clean_close: true,
             queued_bytes: 0,
             written_messages: 0,

@@ -281,7 +281,7 @@ impl Writer {
         Ok(())
     }
 
-    pub(crate) fn flush_if_due(&mut self) -> Result<(), RecordError> {
+    fn flush_if_due(&mut self) -> Result<(), RecordError> {
         if self.unflushed && self.last_flush.elapsed() >= self.flush_interval {
             self.mcap
                 .flush()
