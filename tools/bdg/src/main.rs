@@ -5,6 +5,7 @@
 
 mod bench;
 mod config;
+mod dataset;
 mod demo;
 mod perceive;
 mod record;
@@ -47,6 +48,10 @@ enum Commands {
     Replay(replay::ReplayArgs),
     /// Summarise a recording: channels, lost messages, executor states, the trial's result.
     Show(show::ShowArgs),
+    /// The grasp dataset: build training pairs from recorded trials, import teleoperation
+    /// episodes, show counts and a contact sheet.
+    #[command(subcommand)]
+    Dataset(dataset::DatasetCommand),
 }
 
 /// Options of `bdg demo`.
@@ -99,6 +104,7 @@ fn main() -> ExitCode {
         Commands::Recover(args) => replay::recover(&args),
         Commands::Replay(args) => replay::run(&args),
         Commands::Show(args) => show::run(&args),
+        Commands::Dataset(command) => dataset::run(&command),
     };
     match result {
         Ok(code) => code,

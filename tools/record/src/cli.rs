@@ -96,6 +96,7 @@ pub fn recorder_options(args: &RecordArgs) -> Result<RecorderOptions, RecordErro
         config_toml,
         urdf: args.urdf.as_ref().map(|p| p.display().to_string()),
         seed: args.seed.clone(),
+        extra: Default::default(),
     };
     let mut options = RecorderOptions::new(names, args.out.clone(), info, model);
     options.table = Some(scene.table);

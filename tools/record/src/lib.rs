@@ -6,6 +6,7 @@
 //!   well-known protobuf messages ([`visual`]), so Foxglove and any MCAP reader open it.
 //! - [`reader`]: opening a recording (a one-line error for anything that is not a complete one).
 //! - [`recover`]: a file left by a killed recorder → a valid MCAP of every complete chunk.
+//! - [`trial_writer`]: a recording written message by message, without a running stack.
 //! - [`replay`]: the recorded inputs fed to `Executor::step` cycle by cycle, the commands compared
 //!   bit for bit with the recorded ones.
 //!
@@ -21,6 +22,7 @@ pub mod scan;
 pub mod schemas;
 pub mod stats;
 pub mod topics;
+pub mod trial_writer;
 pub mod visual;
 mod writer;
 

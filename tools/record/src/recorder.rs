@@ -50,6 +50,8 @@ pub struct RecordingInfo {
     pub urdf: Option<String>,
     /// A seed, if the run had one.
     pub seed: Option<String>,
+    /// More keys for the record (a recording written by a tool: where its data came from).
+    pub extra: std::collections::BTreeMap<String, String>,
 }
 
 impl RecordingInfo {
@@ -75,6 +77,9 @@ impl RecordingInfo {
         );
         if let Some(seed) = &self.seed {
             map.insert("seed".into(), seed.clone());
+        }
+        for (key, value) in &self.extra {
+            map.entry(key.clone()).or_insert_with(|| value.clone());
         }
         map
     }

@@ -172,7 +172,7 @@ impl Writer {
         self.write_proto(topics::SCENE, stamp_ns, 0, &update)
     }
 
-    fn take(&mut self, item: Item) -> Result<(), RecordError> {
+    pub(crate) fn take(&mut self, item: Item) -> Result<(), RecordError> {
         let bytes = item_bytes(&item);
         match item {
             Item::Command(c) => self.write_json(
@@ -310,6 +310,14 @@ impl Writer {
             }
             self.flush_if_due()?;
         }
+        self.finish(final_stats)
+    }
+
+    /// Write the summary and close the file.
+    pub(crate) fn finish(
+        mut self,
+        mut final_stats: RecorderStats,
+    ) -> Result<RecorderReport, RecordError> {
         self.mcap
             .finish()
             .map_err(|e| self.failed(format!("cannot finish the MCAP: {e}")))?;
