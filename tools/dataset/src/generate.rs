@@ -202,14 +202,18 @@ fn run_unit(
 ) -> Result<UnitResult, DatasetError> {
     let object = &unit.object;
     let geometry = true_geometry(unit).map_err(|what| {
-        DatasetError::at(&settings.objects_file, format!("object {}: {what}", object.name))
+        DatasetError::at(
+            &settings.objects_file,
+            format!("object {}: {what}", object.name),
+        )
     })?;
     let rules = settings.executor.grasp_rules();
     let (proposals, unreachable) = propose(model, &geometry, &rules);
     let scene = unit.object.scene(&unit.placement);
     let folder = settings.out_dir.join("trials").join(&object.name);
-    std::fs::create_dir_all(&folder)
-        .map_err(|error| DatasetError::at(folder.display(), format!("cannot create it: {error}")))?;
+    std::fs::create_dir_all(&folder).map_err(|error| {
+        DatasetError::at(folder.display(), format!("cannot create it: {error}"))
+    })?;
     let mut kept: Vec<AnnotatedGrasp> = Vec::new();
     let mut trials = Vec::new();
     for (index, proposal) in proposals.iter().enumerate() {
@@ -238,6 +242,7 @@ fn run_unit(
                 config_toml: settings.config_toml.clone(),
                 urdf: None,
                 seed: Some(settings.seed.to_string()),
+                ..RecordingInfo::default()
             },
             model.clone(),
         );
@@ -455,7 +460,10 @@ pub fn generate(
     let plan = Plan::new(settings)?;
     let generator = plan.generator(settings.quick);
     std::fs::create_dir_all(&settings.out_dir).map_err(|error| {
-        DatasetError::at(settings.out_dir.display(), format!("cannot create it: {error}"))
+        DatasetError::at(
+            settings.out_dir.display(),
+            format!("cannot create it: {error}"),
+        )
     })?;
     let manifest_path = Manifest::path_in(&settings.out_dir);
     let done_path = settings.out_dir.join(UNITS_DONE_FILE);
@@ -497,7 +505,8 @@ pub fn generate(
         .filter(|unit| !done.contains(&unit_prefix(unit)))
         .collect();
     let resumed = mine.len() - todo.len();
-    let model = RobotModel::own().map_err(|error| DatasetError::at("own URDF", error.to_string()))?;
+    let model =
+        RobotModel::own().map_err(|error| DatasetError::at("own URDF", error.to_string()))?;
     let next = AtomicUsize::new(0);
     let (send, receive) = mpsc::channel::<Result<UnitResult, DatasetError>>();
     let mut unreachable = 0;
@@ -532,9 +541,9 @@ pub fn generate(
                     trials_total += result.trials.len();
                     manifest.trials.extend(result.trials);
                     manifest.trials.sort_by(|a, b| a.id.cmp(&b.id));
-                    let saved = manifest.save(&manifest_path).and_then(|()| {
-                        append_line(&done_path, &unit_prefix(&result.unit))
-                    });
+                    let saved = manifest
+                        .save(&manifest_path)
+                        .and_then(|()| append_line(&done_path, &unit_prefix(&result.unit)));
                     if let Err(error) = saved {
                         first_error.get_or_insert(error);
                         stop.store(true, Ordering::Relaxed);

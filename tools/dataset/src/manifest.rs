@@ -177,7 +177,10 @@ impl Manifest {
         for (index, trial) in self.trials.iter().enumerate() {
             let at = |field: &str| format!("trials[{index}].{field}");
             if trial.id.is_empty() || trial.object.is_empty() {
-                return Err(format!("{} is empty", at(if trial.id.is_empty() { "id" } else { "object" })));
+                return Err(format!(
+                    "{} is empty",
+                    at(if trial.id.is_empty() { "id" } else { "object" })
+                ));
             }
             if !ids.insert(trial.id.as_str()) {
                 return Err(format!("{} {:?} is a duplicate", at("id"), trial.id));
@@ -347,9 +350,15 @@ mod tests {
 
     fn manifest() -> Manifest {
         let mut manifest = Manifest::new(7, "objects.toml", "test");
-        manifest.trials.push(trial("box_a/p00/g0", "box_a", Split::Train));
-        manifest.trials.push(trial("box_a/p01/g0", "box_a", Split::Train));
-        manifest.trials.push(trial("ball_b/p00/g0", "ball_b", Split::Test));
+        manifest
+            .trials
+            .push(trial("box_a/p00/g0", "box_a", Split::Train));
+        manifest
+            .trials
+            .push(trial("box_a/p01/g0", "box_a", Split::Train));
+        manifest
+            .trials
+            .push(trial("ball_b/p00/g0", "ball_b", Split::Test));
         manifest
     }
 
@@ -410,7 +419,10 @@ mod tests {
         );
         let dir = tempfile::tempdir().expect("temp dir");
         let path = dir.path().join(MANIFEST_FILE);
-        assert!(manifest.save(&path).is_err(), "an invalid manifest is not saved");
+        assert!(
+            manifest.save(&path).is_err(),
+            "an invalid manifest is not saved"
+        );
         assert!(!path.exists());
     }
 
@@ -436,7 +448,10 @@ mod tests {
     #[test]
     fn malformed_json_and_unknown_fields_are_one_line_errors() {
         let error = Manifest::parse("{\"version\": 1,", "manifest.json").expect_err("refused");
-        assert!(error.to_string().starts_with("manifest.json: is not JSON"), "{error}");
+        assert!(
+            error.to_string().starts_with("manifest.json: is not JSON"),
+            "{error}"
+        );
         let text = text_of(&manifest()).replacen("\"seed\"", "\"sede\"", 1);
         let error = Manifest::parse(&text, "manifest.json").expect_err("refused");
         assert!(error.to_string().contains("sede"), "{error}");

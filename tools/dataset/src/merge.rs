@@ -24,7 +24,10 @@ pub struct MergeReport {
 /// The parts must come from the same generation (seed, objects, plan) and hold disjoint units.
 pub fn merge(parts: &[PathBuf], out: &Path) -> Result<MergeReport, DatasetError> {
     let Some(first_part) = parts.first() else {
-        return Err(DatasetError::at(out.display(), "nothing to merge: no part given"));
+        return Err(DatasetError::at(
+            out.display(),
+            "nothing to merge: no part given",
+        ));
     };
     let out_manifest = Manifest::path_in(out);
     if out_manifest.exists() {
@@ -88,8 +91,9 @@ pub fn merge(parts: &[PathBuf], out: &Path) -> Result<MergeReport, DatasetError>
     }
     let done: String = units.iter().map(|unit| format!("{unit}\n")).collect();
     let done_path = out.join(UNITS_DONE_FILE);
-    std::fs::write(&done_path, done)
-        .map_err(|error| DatasetError::at(done_path.display(), format!("cannot write it: {error}")))?;
+    std::fs::write(&done_path, done).map_err(|error| {
+        DatasetError::at(done_path.display(), format!("cannot write it: {error}"))
+    })?;
     merged.save(&out_manifest)?;
     Ok(MergeReport {
         manifest: out_manifest,

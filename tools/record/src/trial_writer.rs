@@ -6,7 +6,7 @@
 //! demonstrator's simulated time), so the same trial gives the same bytes.
 
 use std::fs::File;
-use std::sync::atomic::AtomicU64;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use shm_schema::{
@@ -14,7 +14,7 @@ use shm_schema::{
     RgbdFrame,
 };
 
-use crate::recorder::{boxed_frame, Item, RecorderOptions, RecorderReport};
+use crate::recorder::{boxed_frame, item_bytes, Item, RecorderOptions, RecorderReport};
 use crate::stats::{ChannelCounts, RecorderStats};
 use crate::topics;
 use crate::writer::Writer;
@@ -35,6 +35,9 @@ const COUNTED: [&str; 8] = [
 /// An MCAP recording of one trial, written message by message on the caller's thread.
 pub struct TrialWriter {
     writer: Writer,
+    /// The writer's count of bytes handed over and not yet written (kept balanced: it
+    /// subtracts what it takes).
+    queued_bytes: Arc<AtomicU64>,
     counts: Vec<ChannelCounts>,
     /// Log times of the first and the last message written, ns.
     span_ns: Option<(u64, u64)>,
@@ -47,9 +50,11 @@ impl TrialWriter {
             path: options.out.display().to_string(),
             what: format!("cannot create it: {error}"),
         })?;
-        let writer = Writer::open(file, options, Arc::new(AtomicU64::new(0)))?;
+        let queued_bytes = Arc::new(AtomicU64::new(0));
+        let writer = Writer::open(file, options, Arc::clone(&queued_bytes))?;
         Ok(TrialWriter {
             writer,
+            queued_bytes,
             counts: COUNTED
                 .iter()
                 .map(|topic| ChannelCounts::new(topic))
@@ -73,6 +78,8 @@ impl TrialWriter {
         }
         // Chunks close by size only (not on a timer as in `bdg-record`), so the same trial
         // gives the same file; a trial cut short is run again, not recovered.
+        self.queued_bytes
+            .fetch_add(item_bytes(&item), Ordering::Relaxed);
         self.writer.take(item)
     }
 
