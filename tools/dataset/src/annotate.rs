@@ -143,7 +143,7 @@ mod tests {
                 CycleRecord {
                     cycle,
                     state: Some(state),
-                    joints_rad: Some([cycle as f64 * 0.01; DOF]),
+                    joints_rad: Some([cycle as f64; DOF]),
                     lift_m: Some(lift_m),
                 }
             })
@@ -154,7 +154,7 @@ mod tests {
     fn the_first_cycle_in_lift_is_annotated_with_the_joints_it_held() {
         let annotation = annotate("box/p00/g0", &trial(42, 45, true), None).expect("annotated");
         assert_eq!(annotation.cycle, 42);
-        assert_eq!(annotation.joints_rad, [0.42; DOF]);
+        assert_eq!(annotation.joints_rad, [42.0; DOF]);
     }
 
     #[test]
@@ -185,7 +185,7 @@ mod tests {
     fn the_manifest_override_wins_and_must_exist() {
         let cycles = trial(42, 45, true);
         let annotation = annotate("box/p00/g0", &cycles, Some(35)).expect("override");
-        assert_eq!((annotation.cycle, annotation.joints_rad[0]), (35, 0.35));
+        assert_eq!((annotation.cycle, annotation.joints_rad[0]), (35, 35.0));
         let error = annotate("box/p00/g0", &cycles, Some(500)).expect_err("no such cycle");
         assert_eq!(
             error.to_string(),

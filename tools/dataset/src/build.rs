@@ -64,7 +64,7 @@ pub enum TrialPair {
         /// The cloud, torso frame.
         cloud: Vec<[f32; 3]>,
         /// The joints.
-        joints_rad: [f64; shm_schema::DOF],
+        joints_rad: Box<[f64; shm_schema::DOF]>,
         /// The annotated cycle.
         cycle: u64,
     },
@@ -101,7 +101,7 @@ pub fn trial_pair(trial: &Trial, file: &Path) -> Result<TrialPair, DatasetError>
     }
     Ok(TrialPair::Pair {
         cloud: perceived.points_in_torso,
-        joints_rad: annotation.joints_rad,
+        joints_rad: Box::new(annotation.joints_rad),
         cycle: annotation.cycle,
     })
 }
@@ -159,7 +159,7 @@ pub fn build(dir: &Path, out: &Path, show_progress: bool) -> Result<BuildReport,
                     objects.len() - 1
                 });
                 clouds.extend(cloud.iter().flatten());
-                joints_rad.extend_from_slice(&joints);
+                joints_rad.extend_from_slice(&joints[..]);
                 index.pairs.push(PairEntry {
                     trial: trial.id.clone(),
                     object: trial.object.clone(),

@@ -407,7 +407,7 @@ mod tests {
         let error = Manifest::parse(&text, "m.json").expect_err("refused");
         assert_eq!(
             error.to_string(),
-            "m.json: trials[0].grasp.joints_rad[0] is the string \"NaN\", not a finite number"
+            "m.json: trials[0].grasp.joints_rad[0] is \"NaN\", not a finite number"
         );
         let mut manifest = self::manifest();
         if let Some(placement) = &mut manifest.trials[0].placement {
