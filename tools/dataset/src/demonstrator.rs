@@ -15,7 +15,9 @@ use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::ExecutorConfig;
 use bdg_sim::SceneConfig;
 use nalgebra::Vector3;
-use shm_schema::{ExecutorState, Side, DOF};
+use shm_schema::{Side, DOF};
+
+use crate::annotate::{annotate, CycleRecord};
 
 use crate::trial::{run_trial_observed, TrialError, TrialLimits, TrialOutcome, TrialRecording};
 
@@ -23,8 +25,6 @@ use crate::trial::{run_trial_observed, TrialError, TrialLimits, TrialOutcome, Tr
 pub const DISTINCT_PALM_M: f64 = 0.03;
 /// … or a finger joint at least this far apart, rad, for two grasps to be distinct.
 pub const DISTINCT_FINGER_RAD: f64 = 0.3;
-/// The object may have risen at most this much at the annotated cycle, m.
-pub const NOT_YET_RISEN_M: f64 = 0.005;
 
 /// One proposed grasp, solved.
 #[derive(Clone, Debug)]
@@ -146,22 +146,6 @@ impl AnnotatedGrasp {
     }
 }
 
-/// The annotation rule, one implementation: the first cycle where the squeeze and the finger
-/// closing are done — the executor is in Lift, or past it when stages are off — and the object
-/// has not yet risen more than [`NOT_YET_RISEN_M`]. `cycles` are `(cycle, state, lift_m)` in
-/// order. None when the trial never got there, or the object had already risen.
-pub fn annotated_cycle(cycles: impl IntoIterator<Item = (u64, ExecutorState, f64)>) -> Option<u64> {
-    for (cycle, state, lift_m) in cycles {
-        if matches!(
-            state,
-            ExecutorState::Lift | ExecutorState::Hold | ExecutorState::Done
-        ) {
-            return (lift_m < NOT_YET_RISEN_M).then_some(cycle);
-        }
-    }
-    None
-}
-
 /// One demonstration run.
 #[derive(Clone, Debug)]
 pub struct Demonstration {
@@ -173,16 +157,17 @@ pub struct Demonstration {
     pub annotated: Option<AnnotatedGrasp>,
 }
 
-/// Run one proposal, recording it if asked.
+/// Run one proposal, recording it if asked; `id` names the trial in errors. The annotation is
+/// the dataset builder's own rule ([`crate::annotate`]) over the trial's cycles.
 pub fn demonstrate(
     model: &RobotModel,
     scene: &SceneConfig,
     config: &ExecutorConfig,
     proposal: &Proposal,
+    id: &str,
     recording: Option<TrialRecording>,
 ) -> Result<Demonstration, TrialError> {
-    let mut annotated = None;
-    let mut passed = false;
+    let mut cycles = Vec::new();
     let outcome = run_trial_observed(
         scene.clone(),
         config.clone(),
@@ -190,35 +175,34 @@ pub fn demonstrate(
         TrialLimits::default(),
         recording,
         |view| {
-            if passed {
-                return;
-            }
-            if let Some(cycle) = annotated_cycle([(view.cycle, view.out.state, view.lift_m)]) {
-                let q = view.joint_state.position_rad;
-                let palms_m = Side::BOTH.map(|side| {
-                    let p = model
-                        .arm(side)
-                        .palm_pose(&arm_q(side, &q))
-                        .translation
-                        .vector;
-                    [p.x, p.y, p.z]
-                });
-                annotated = Some(AnnotatedGrasp {
-                    cycle,
-                    joints_rad: q,
-                    palms_m,
-                });
-            }
-            passed = matches!(
-                view.out.state,
-                ExecutorState::Lift
-                    | ExecutorState::Hold
-                    | ExecutorState::Done
-                    | ExecutorState::Failed
-                    | ExecutorState::Fault
-            );
+            let truth = view.truth;
+            cycles.push(CycleRecord {
+                cycle: view.cycle,
+                state: Some(view.out.state),
+                joints_rad: Some(view.joint_state.position_rad),
+                lift_m: Some(
+                    truth.object_in_torso.translation_m[2]
+                        - truth.initial_object_in_torso.translation_m[2],
+                ),
+            });
         },
     )?;
+    let annotated = annotate(id, &cycles, None).ok().map(|annotation| {
+        let q = annotation.joints_rad;
+        let palms_m = Side::BOTH.map(|side| {
+            let p = model
+                .arm(side)
+                .palm_pose(&arm_q(side, &q))
+                .translation
+                .vector;
+            [p.x, p.y, p.z]
+        });
+        AnnotatedGrasp {
+            cycle: annotation.cycle,
+            joints_rad: q,
+            palms_m,
+        }
+    });
     Ok(Demonstration {
         proposal: proposal.clone(),
         outcome,
@@ -229,29 +213,6 @@ pub fn demonstrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_annotation_is_the_first_lift_cycle_while_the_object_is_still_down() {
-        use ExecutorState::*;
-        let cycles = [
-            (10, Squeeze, 0.0),
-            (11, FingerClose, 0.0),
-            (12, FingerClose, 0.001),
-            (13, Lift, 0.002),
-            (14, Lift, 0.004),
-            (15, Lift, 0.02),
-        ];
-        assert_eq!(annotated_cycle(cycles), Some(13));
-        // Already risen when the lift begins: no annotation.
-        assert_eq!(
-            annotated_cycle([(5, FingerClose, 0.0), (6, Lift, 0.01)]),
-            None
-        );
-        // Stages switched off: the first cycle past them.
-        assert_eq!(annotated_cycle([(5, Insert, 0.0), (6, Hold, 0.0)]), Some(6));
-        // Never got there.
-        assert_eq!(annotated_cycle([(5, Squeeze, 0.0), (6, Fault, 0.0)]), None);
-    }
 
     #[test]
     fn grasps_are_distinct_by_palm_distance_or_finger_angle() {

@@ -2,7 +2,8 @@
 //! one lifts and holds (kept), its annotation is the first Lift cycle with the box still down,
 //! and the recording the trial writer made holds every cycle and the sparse camera frames.
 
-use bdg_dataset::demonstrator::{demonstrate, propose, NOT_YET_RISEN_M};
+use bdg_dataset::annotate::MAX_ANNOTATION_LIFT_M;
+use bdg_dataset::demonstrator::{demonstrate, propose};
 use bdg_dataset::trial::TrialRecording;
 use bdg_model::grasp::ObjectGeometry;
 use bdg_model::RobotModel;
@@ -51,6 +52,7 @@ fn the_default_box_is_demonstrated_kept_annotated_and_recorded() {
         &scene,
         &config,
         &proposals[0],
+        "default_box/p01/g1",
         Some(TrialRecording {
             writer: &mut writer,
             frame_every_cycles: 50,
@@ -98,7 +100,7 @@ fn the_default_box_is_demonstrated_kept_annotated_and_recorded() {
             .and_then(|v| v["object_in_torso"]["translation_m"][2].as_f64())
             .expect("truth of the cycle")
     };
-    let rest_z = lift_at(3);
-    assert!(lift_at(annotated.cycle) - rest_z < NOT_YET_RISEN_M);
+    let start_z = lift_at(1);
+    assert!(lift_at(annotated.cycle) - start_z < MAX_ANNOTATION_LIFT_M);
     let _ = std::fs::remove_dir_all(&dir);
 }
