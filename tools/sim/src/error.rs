@@ -31,6 +31,42 @@ pub enum SimError {
         /// What it must be.
         reason: &'static str,
     },
+    /// A mesh object's file could not be read or made into a solid.
+    #[error("{field}: mesh {path} {reason}")]
+    Mesh {
+        /// Dotted path of the field, e.g. `object.shape.path`.
+        field: String,
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A name that breaks its rule.
+    #[error("name = \"{name}\" is invalid: {reason}")]
+    BadName {
+        /// The name given.
+        name: String,
+        /// What it must be.
+        reason: &'static str,
+    },
+    /// The object catalogue file could not be read, or its layout is wrong.
+    #[error("catalogue {origin}: {detail}")]
+    CatalogueFile {
+        /// File name or `<string>`.
+        origin: String,
+        /// What is wrong, one line.
+        detail: String,
+    },
+    /// An object of the catalogue is malformed or out of range.
+    #[error("catalogue {origin}: object {object}: {detail}")]
+    Catalogue {
+        /// File name or `<string>`.
+        origin: String,
+        /// The object's name (or its position, `#3`, when it has none).
+        object: String,
+        /// The field and the rule, one line.
+        detail: String,
+    },
     /// The URDF text could not be parsed.
     #[error("robot model is not valid URDF: {0}")]
     ParseUrdf(#[from] urdf_rs::UrdfError),

@@ -36,10 +36,12 @@
 
 pub mod camera;
 pub mod camera_stream;
+pub mod catalogue;
 mod convert;
 pub mod error;
 pub mod fault;
 pub mod handoff;
+pub mod mesh;
 mod object;
 pub mod robot;
 pub mod scene;
@@ -50,8 +52,10 @@ pub use camera::{CameraConfig, CameraRenderer, CameraScene, CameraSnapshot, Came
 pub use camera_stream::{
     CameraReport, CameraStream, CameraStreamConfig, FrameOffer, FrameSchedule,
 };
+pub use catalogue::{Catalogue, CatalogueObject, Placement, Split};
 pub use error::{CommandError, SimError};
 pub use fault::{FaultError, FaultInjector};
+pub use mesh::{MeshPieces, MeshSpec};
 pub use robot::OWN_URDF;
 pub use scene::{
     ObjectShape, ObjectSpec, PhysicsConfig, RobotConfig, SceneConfig, TableSpec, VesselSpec,

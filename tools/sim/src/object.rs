@@ -1,14 +1,15 @@
 //! The table and the object: compound convex shapes with a mass spread by volume.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rapier3d::math::{Pose, Rotation, Vector};
 use rapier3d::prelude::{
     ColliderBuilder, ColliderHandle, Group, InteractionGroups, InteractionTestMode, PhysicsWorld,
     RigidBodyBuilder, RigidBodyHandle, SharedShape,
 };
 
-use crate::convert::to_pose;
+use crate::convert::{from_pose, to_pose};
 use crate::error::SimError;
+use crate::mesh::LoadedMesh;
 use crate::robot::{ColliderRole, OBJECT_GROUP, ROBOT_GROUP, TABLE_GROUP};
 use crate::scene::{ObjectShape, ObjectSpec, TableSpec, VesselSpec};
 
@@ -22,23 +23,83 @@ pub(crate) struct ObjectBody {
     pub body: RigidBodyHandle,
     /// Pose at the start of the trial, torso frame.
     pub initial_pose: Isometry3<f64>,
+    /// Extent of its bounding box in its own frame, m.
+    pub extent_m: [f64; 3],
+    /// Its surface as triangles, object frame, m: a mesh's own triangles, or those of the
+    /// collision parts of the other shapes.
+    pub surface: Vec<[Vector3<f64>; 3]>,
 }
 
-/// The parts of a shape, each with its pose in the object frame.
-fn parts(shape: &ObjectShape) -> Result<Vec<(SharedShape, Pose)>, SimError> {
+/// The parts of a shape, each with its pose in the object frame, and the mesh when the shape
+/// is one.
+fn parts(shape: &ObjectShape) -> Result<(Vec<(SharedShape, Pose)>, Option<LoadedMesh>), SimError> {
     let f = |v: f64| v as f32;
-    Ok(match shape {
-        ObjectShape::Box { size_m } => vec![(
-            SharedShape::cuboid(f(size_m[0] / 2.0), f(size_m[1] / 2.0), f(size_m[2] / 2.0)),
-            Pose::IDENTITY,
-        )],
-        ObjectShape::Ball { radius_m } => vec![(SharedShape::ball(f(*radius_m)), Pose::IDENTITY)],
-        ObjectShape::Barrel { radius_m, height_m } => vec![(
-            SharedShape::cylinder(f(height_m / 2.0), f(*radius_m)),
-            z_up_cylinder(0.0),
-        )],
-        ObjectShape::Bucket(vessel) | ObjectShape::Basin(vessel) => vessel_parts(vessel)?,
-    })
+    Ok((
+        match shape {
+            ObjectShape::Box { size_m } => vec![(
+                SharedShape::cuboid(f(size_m[0] / 2.0), f(size_m[1] / 2.0), f(size_m[2] / 2.0)),
+                Pose::IDENTITY,
+            )],
+            ObjectShape::Ball { radius_m } => {
+                vec![(SharedShape::ball(f(*radius_m)), Pose::IDENTITY)]
+            }
+            ObjectShape::Barrel { radius_m, height_m } => vec![(
+                SharedShape::cylinder(f(height_m / 2.0), f(*radius_m)),
+                z_up_cylinder(0.0),
+            )],
+            ObjectShape::Bucket(vessel) | ObjectShape::Basin(vessel) => vessel_parts(vessel)?,
+            ObjectShape::Mesh(spec) => {
+                let field = "object.shape";
+                let mesh = spec.load(field)?;
+                let parts = mesh.parts(spec.pieces, field, &spec.path)?;
+                return Ok((parts, Some(mesh)));
+            }
+        },
+        None,
+    ))
+}
+
+/// The surface triangles of convex parts (a ball and a cylinder faceted finely enough that
+/// points on them lie within 0.3 mm of the true surface at these sizes), object frame.
+fn part_triangles(parts: &[(SharedShape, Pose)]) -> Vec<[Vector3<f64>; 3]> {
+    let mut triangles = Vec::new();
+    for (shape, pose) in parts {
+        let (vertices, indices) = if let Some(cuboid) = shape.as_cuboid() {
+            cuboid.to_trimesh()
+        } else if let Some(ball) = shape.as_ball() {
+            ball.to_trimesh(64, 32)
+        } else if let Some(cylinder) = shape.as_cylinder() {
+            cylinder.to_trimesh(64)
+        } else if let Some(hull) = shape.as_convex_polyhedron() {
+            hull.to_trimesh()
+        } else {
+            continue;
+        };
+        let pose = from_pose(pose);
+        let corner = |i: u32| {
+            let v = vertices[i as usize];
+            pose * nalgebra::Point3::new(f64::from(v.x), f64::from(v.y), f64::from(v.z))
+        };
+        for t in indices {
+            triangles.push(t.map(|i| corner(i).coords));
+        }
+    }
+    triangles
+}
+
+/// Extent of the parts' bounding box in the object frame, m.
+fn parts_extent_m(parts: &[(SharedShape, Pose)]) -> [f64; 3] {
+    let (mut low, mut high) = (
+        Vector::splat(f32::INFINITY),
+        Vector::splat(f32::NEG_INFINITY),
+    );
+    for (shape, pose) in parts {
+        let aabb = shape.compute_aabb(pose);
+        low = low.min(aabb.mins);
+        high = high.max(aabb.maxs);
+    }
+    let extent = high - low;
+    [extent.x, extent.y, extent.z].map(f64::from)
 }
 
 /// Parry's cylinders stand along y; the object's axis is z.
@@ -96,7 +157,18 @@ impl ObjectBody {
         table: &TableSpec,
         roles: &mut Vec<ColliderRole>,
     ) -> Result<ObjectBody, SimError> {
-        let parts = parts(&spec.shape)?;
+        let (parts, mesh) = parts(&spec.shape)?;
+        // The analytic shapes' own figures (the bounding box of a faceted wall is a little
+        // smaller); a mesh's from its vertices.
+        let extent_m = match (&mesh, spec.shape.extent_m()) {
+            (Some(mesh), _) => mesh.extent_m,
+            (None, Some(extent)) => extent,
+            (None, None) => parts_extent_m(&parts),
+        };
+        let surface = match &mesh {
+            Some(mesh) => mesh.triangle_corners(),
+            None => part_triangles(&parts),
+        };
         let rotation = rpy(&spec.rpy_rad);
         let mut position = spec.position_m;
         if spec.rest_on_table {
@@ -136,6 +208,8 @@ impl ObjectBody {
         Ok(ObjectBody {
             body,
             initial_pose: pose,
+            extent_m,
+            surface,
         })
     }
 }
@@ -184,7 +258,7 @@ mod tests {
 
     #[test]
     fn a_bucket_is_a_bottom_and_a_ring_of_wall_segments() {
-        let parts = parts(&ObjectShape::Bucket(vessel())).expect("builds");
+        let (parts, _) = parts(&ObjectShape::Bucket(vessel())).expect("builds");
         assert_eq!(parts.len(), 13);
         // The rim is as wide as asked.
         let widest = parts

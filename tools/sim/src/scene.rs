@@ -24,6 +24,7 @@ use shm_schema::{check_positions, DOF};
 
 use crate::camera::CameraConfig;
 use crate::error::SimError;
+use crate::mesh::MeshSpec;
 
 /// Everything that defines one trial's world.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -102,6 +103,8 @@ pub enum ObjectShape {
     Bucket(VesselSpec),
     /// Like a bucket, typically wide and shallow.
     Basin(VesselSpec),
+    /// A triangle mesh from an OBJ or STL file, made of convex pieces (see [`crate::mesh`]).
+    Mesh(MeshSpec),
 }
 
 /// Dimensions of an open vessel (bucket or basin).
@@ -286,16 +289,25 @@ impl SceneConfig {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::parse(&text, &path.display().to_string())
+        let base_dir = path.parent().unwrap_or(Path::new("."));
+        Self::parse_in(&text, &path.display().to_string(), base_dir)
+    }
+
+    /// A scene from a TOML file, validated; a mesh's relative path is taken relative to the
+    /// file's folder (from a string, relative to the working directory).
+    fn parse_in(text: &str, origin: &str, base_dir: &Path) -> Result<Self, SimError> {
+        let mut scene: SceneConfig =
+            toml::from_str(text).map_err(|source| SimError::ParseScene {
+                origin: origin.to_owned(),
+                source,
+            })?;
+        scene.object.shape.resolve_paths(base_dir);
+        scene.validate()?;
+        Ok(scene)
     }
 
     fn parse(text: &str, origin: &str) -> Result<Self, SimError> {
-        let scene: SceneConfig = toml::from_str(text).map_err(|source| SimError::ParseScene {
-            origin: origin.to_owned(),
-            source,
-        })?;
-        scene.validate()?;
-        Ok(scene)
+        Self::parse_in(text, origin, Path::new("."))
     }
 
     /// The scene as TOML (e.g. to write a template with `bdg-sim --print-scene`).
@@ -312,20 +324,7 @@ impl SceneConfig {
         finite_all("table.center_xy_m", &t.center_xy_m)?;
         non_negative("table.friction", t.friction)?;
 
-        let o = &self.object;
-        positive_all("object.mass_kg", &[o.mass_kg])?;
-        non_negative("object.friction", o.friction)?;
-        finite_all("object.position_m", &o.position_m)?;
-        finite_all("object.rpy_rad", &o.rpy_rad)?;
-        match &o.shape {
-            ObjectShape::Box { size_m } => positive_all("object.shape.size_m", size_m)?,
-            ObjectShape::Ball { radius_m } => positive_all("object.shape.radius_m", &[*radius_m])?,
-            ObjectShape::Barrel { radius_m, height_m } => {
-                positive_all("object.shape.radius_m", &[*radius_m])?;
-                positive_all("object.shape.height_m", &[*height_m])?;
-            }
-            ObjectShape::Bucket(v) | ObjectShape::Basin(v) => v.validate()?,
-        }
+        self.object.validate_as("object.")?;
 
         check_positions(
             "initial_joint_positions",
@@ -393,10 +392,46 @@ impl SceneConfig {
     }
 }
 
+impl ObjectSpec {
+    /// Every value finite and in range (a mesh's file loads), each error naming its field as
+    /// `prefix` + the field's name (`object.mass_kg` in a scene, `mass_kg` in a catalogue).
+    pub fn validate_as(&self, prefix: &str) -> Result<(), SimError> {
+        positive_all(&format!("{prefix}mass_kg"), &[self.mass_kg])?;
+        non_negative(&format!("{prefix}friction"), self.friction)?;
+        finite_all(&format!("{prefix}position_m"), &self.position_m)?;
+        finite_all(&format!("{prefix}rpy_rad"), &self.rpy_rad)?;
+        self.shape.validate_as(&format!("{prefix}shape"))
+    }
+}
+
 impl ObjectShape {
-    /// Extent of the bounding box in the object's frame (x, y, z), m.
-    pub fn extent_m(&self) -> [f64; 3] {
+    /// Every dimension finite and positive; `field` is the shape's dotted path.
+    pub fn validate_as(&self, field: &str) -> Result<(), SimError> {
+        let name = |part: &str| format!("{field}.{part}");
         match self {
+            ObjectShape::Box { size_m } => positive_all(&name("size_m"), size_m),
+            ObjectShape::Ball { radius_m } => positive_all(&name("radius_m"), &[*radius_m]),
+            ObjectShape::Barrel { radius_m, height_m } => {
+                positive_all(&name("radius_m"), &[*radius_m])?;
+                positive_all(&name("height_m"), &[*height_m])
+            }
+            ObjectShape::Bucket(v) | ObjectShape::Basin(v) => v.validate(field),
+            ObjectShape::Mesh(mesh) => mesh.validate(field),
+        }
+    }
+
+    /// A mesh's relative path taken relative to `base_dir` (the folder of the file naming it).
+    pub fn resolve_paths(&mut self, base_dir: &Path) {
+        if let ObjectShape::Mesh(mesh) = self {
+            mesh.resolve_path(base_dir);
+        }
+    }
+
+    /// Extent of the bounding box in the object's frame (x, y, z), m; `None` for a mesh, whose
+    /// extent is known once its file is loaded ([`crate::SimWorld::object_extent_m`]).
+    pub fn extent_m(&self) -> Option<[f64; 3]> {
+        Some(match self {
+            ObjectShape::Mesh(_) => return None,
             ObjectShape::Box { size_m } => *size_m,
             ObjectShape::Ball { radius_m } => [2.0 * radius_m; 3],
             ObjectShape::Barrel { radius_m, height_m } => {
@@ -406,14 +441,14 @@ impl ObjectShape {
                 let d = 2.0 * v.top_radius_m.max(v.bottom_radius_m);
                 [d, d, v.height_m]
             }
-        }
+        })
     }
 
     /// Outer radii at the top and at the bottom of a round object (`ObjectTruth`'s
-    /// `object_top_radius_m`, `object_bottom_radius_m`), m; `[0, 0]` for a box.
+    /// `object_top_radius_m`, `object_bottom_radius_m`), m; `[0, 0]` for a box or a mesh.
     pub fn top_bottom_radii_m(&self) -> [f64; 2] {
         match self {
-            ObjectShape::Box { .. } => [0.0, 0.0],
+            ObjectShape::Box { .. } | ObjectShape::Mesh(_) => [0.0, 0.0],
             ObjectShape::Ball { radius_m } | ObjectShape::Barrel { radius_m, .. } => {
                 [*radius_m, *radius_m]
             }
@@ -421,9 +456,11 @@ impl ObjectShape {
         }
     }
 
-    /// The kind as `ObjectTruth::object_kind`: 1 box, 2 ball, 3 bucket, 4 basin, 5 barrel.
+    /// The kind as `ObjectTruth::object_kind`: 1 box, 2 ball, 3 bucket, 4 basin, 5 barrel,
+    /// 6 mesh.
     pub fn wire_kind(&self) -> u32 {
         match self {
+            ObjectShape::Mesh(_) => 6,
             ObjectShape::Box { .. } => 1,
             ObjectShape::Ball { .. } => 2,
             ObjectShape::Bucket(_) => 3,
@@ -434,22 +471,23 @@ impl ObjectShape {
 }
 
 impl VesselSpec {
-    fn validate(&self) -> Result<(), SimError> {
-        positive_all("object.shape.top_radius_m", &[self.top_radius_m])?;
-        positive_all("object.shape.bottom_radius_m", &[self.bottom_radius_m])?;
-        positive_all("object.shape.height_m", &[self.height_m])?;
-        positive_all("object.shape.wall_thickness_m", &[self.wall_thickness_m])?;
+    fn validate(&self, field: &str) -> Result<(), SimError> {
+        let name = |part: &str| format!("{field}.{part}");
+        positive_all(&name("top_radius_m"), &[self.top_radius_m])?;
+        positive_all(&name("bottom_radius_m"), &[self.bottom_radius_m])?;
+        positive_all(&name("height_m"), &[self.height_m])?;
+        positive_all(&name("wall_thickness_m"), &[self.wall_thickness_m])?;
         let thinnest = self.top_radius_m.min(self.bottom_radius_m);
         if self.wall_thickness_m * 2.0 >= thinnest || self.wall_thickness_m >= self.height_m {
             return Err(bad(
-                "object.shape.wall_thickness_m",
+                &name("wall_thickness_m"),
                 self.wall_thickness_m,
                 "must be less than half the smaller radius and less than the height",
             ));
         }
         if !(3..=128).contains(&self.wall_segments) {
             return Err(bad(
-                "object.shape.wall_segments",
+                &name("wall_segments"),
                 f64::from(self.wall_segments),
                 "must be within 3..=128",
             ));
@@ -458,7 +496,7 @@ impl VesselSpec {
     }
 }
 
-fn bad(field: &str, value: f64, reason: &'static str) -> SimError {
+pub(crate) fn bad(field: &str, value: f64, reason: &'static str) -> SimError {
     SimError::BadScene {
         field: field.to_owned(),
         value,
@@ -466,21 +504,21 @@ fn bad(field: &str, value: f64, reason: &'static str) -> SimError {
     }
 }
 
-fn finite_all(field: &str, values: &[f64]) -> Result<(), SimError> {
+pub(crate) fn finite_all(field: &str, values: &[f64]) -> Result<(), SimError> {
     match values.iter().find(|v| !v.is_finite()) {
         Some(v) => Err(bad(field, *v, "must be finite")),
         None => Ok(()),
     }
 }
 
-fn positive_all(field: &str, values: &[f64]) -> Result<(), SimError> {
+pub(crate) fn positive_all(field: &str, values: &[f64]) -> Result<(), SimError> {
     match values.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
         Some(v) => Err(bad(field, *v, "must be finite and positive")),
         None => Ok(()),
     }
 }
 
-fn non_negative(field: &str, value: f64) -> Result<(), SimError> {
+pub(crate) fn non_negative(field: &str, value: f64) -> Result<(), SimError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {

@@ -288,7 +288,7 @@ impl SimWorld {
         out.sim_time_s = self.sim_time_s;
         out.object_on_table = u32::from(self.sensing.object_on_table);
         out.robot_contacts = self.sensing.robot_contacts;
-        out.object_extent_m = self.scene.object.shape.extent_m();
+        out.object_extent_m = self.object.extent_m;
         out.object_mass_kg = self.scene.object.mass_kg;
         out.object_kind = self.scene.object.shape.wire_kind();
         out.reserved = 0;
@@ -303,6 +303,32 @@ impl SimWorld {
             .get(self.object.body)
             .map(|b| from_pose(b.position()))
             .unwrap_or(self.object.initial_pose)
+    }
+
+    /// Extent of the object's bounding box in its own frame (x, y, z), m (`ObjectTruth`'s).
+    pub fn object_extent_m(&self) -> [f64; 3] {
+        self.object.extent_m
+    }
+
+    /// Points over the object's whole surface now, torso frame, m — a mesh's own triangles,
+    /// the other shapes' collision parts — every triangle's corners and a grid over it no
+    /// coarser than `spacing_m` along its edges (at least 1 mm): what a camera that saw the
+    /// object from every side would give, for `ObjectGeometry::from_cloud` where the truth
+    /// names no shape the grasp knows (a mesh). Allocates.
+    pub fn object_surface_points_in_torso(&self, spacing_m: f64) -> Vec<[f32; 3]> {
+        let spacing_m = if spacing_m.is_finite() {
+            spacing_m.max(1e-3)
+        } else {
+            1e-3
+        };
+        let pose = self.object_in_torso();
+        crate::mesh::sample_triangles(&self.object.surface, spacing_m)
+            .into_iter()
+            .map(|p| {
+                let q = pose * nalgebra::Point3::from(p);
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+            .collect()
     }
 
     /// Object pose at the start.
