@@ -482,7 +482,7 @@ pub struct ObjectTruth {
     pub object_extent_m: [f64; 3],
     /// Object mass, kg.
     pub object_mass_kg: f64,
-    /// Object kind: 1 box, 2 ball, 3 bucket, 4 basin, 5 barrel (0 unknown).
+    /// Object kind: 1 box, 2 ball, 3 bucket, 4 basin, 5 barrel, 6 mesh (0 unknown).
     pub object_kind: u32,
     /// Keeps the layout explicit; always 0.
     pub reserved: u32,

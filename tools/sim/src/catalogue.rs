@@ -90,22 +90,60 @@ pub struct Catalogue {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct CatalogueFile {
-    object: Vec<toml::Table>,
+    object: Vec<CatalogueObject>,
 }
 
-/// A TOML error as one line: its message, and where it is when it says.
-fn one_line(text: &str, error: &toml::de::Error) -> String {
+/// A TOML error as one line, placed: the object it is in (by the `[[object]]` headers before
+/// it), its line, and that line's `key = value` when it has one — the field.
+fn locate(text: &str, origin: &str, error: &toml::de::Error) -> SimError {
     let message = error
         .message()
         .split_whitespace()
         .collect::<Vec<_>>()
         .join(" ");
-    match error.span() {
-        Some(span) => {
-            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-            format!("line {line}: {message}")
-        }
-        None => message,
+    let Some(span) = error.span() else {
+        return SimError::CatalogueFile {
+            origin: origin.to_owned(),
+            detail: message,
+        };
+    };
+    let start = span.start.min(text.len());
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line_number = text[..start].matches('\n').count() + 1;
+    let line = text[line_start..].lines().next().unwrap_or("").trim();
+    let is_header = |l: &str| {
+        l.split_whitespace()
+            .collect::<String>()
+            .starts_with("[[object]]")
+    };
+    // Headers up to and including the error's own line.
+    let headers =
+        text[..line_start].lines().filter(|l| is_header(l)).count() + usize::from(is_header(line));
+    let detail = if line.contains('=') && !is_header(line) {
+        format!("line {line_number}: `{line}`: {message}")
+    } else {
+        format!("line {line_number}: {message}")
+    };
+    if headers == 0 {
+        return SimError::CatalogueFile {
+            origin: origin.to_owned(),
+            detail,
+        };
+    }
+    // The name from a loose reading of the same text, when it has one.
+    let name = text
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|table| {
+            let objects = table.get("object")?.as_array()?;
+            let name = objects.get(headers - 1)?.get("name")?.as_str()?;
+            Some(name.to_owned())
+        })
+        .unwrap_or_else(|| format!("#{headers}"));
+    SimError::Catalogue {
+        origin: origin.to_owned(),
+        object: name,
+        detail,
     }
 }
 
@@ -135,38 +173,22 @@ impl Catalogue {
     /// A catalogue from TOML text; `origin` names it in errors, mesh paths are relative to
     /// `base_dir`.
     pub fn from_toml_str(text: &str, origin: &str, base_dir: &Path) -> Result<Self, SimError> {
-        let file_error = |detail: String| SimError::CatalogueFile {
-            origin: origin.to_owned(),
-            detail,
-        };
         let file: CatalogueFile =
-            toml::from_str(text).map_err(|error| file_error(one_line(text, &error)))?;
+            toml::from_str(text).map_err(|error| locate(text, origin, &error))?;
         if file.object.is_empty() {
-            return Err(file_error("has no [[object]]".to_owned()));
+            return Err(SimError::CatalogueFile {
+                origin: origin.to_owned(),
+                detail: "has no [[object]]".to_owned(),
+            });
         }
         let mut objects: Vec<CatalogueObject> = Vec::with_capacity(file.object.len());
-        for (index, table) in file.object.into_iter().enumerate() {
-            let label = table
-                .get("name")
-                .and_then(|name| name.as_str())
-                .map_or_else(|| format!("#{}", index + 1), str::to_owned);
+        for mut object in file.object {
+            let label = object.name.clone();
             let object_error = |detail: String| SimError::Catalogue {
                 origin: origin.to_owned(),
                 object: label.clone(),
                 detail,
             };
-            let mut object: CatalogueObject =
-                toml::Value::Table(table)
-                    .try_into()
-                    .map_err(|error: toml::de::Error| {
-                        object_error(
-                            error
-                                .message()
-                                .split_whitespace()
-                                .collect::<Vec<_>>()
-                                .join(" "),
-                        )
-                    })?;
             object.shape.resolve_paths(base_dir);
             object
                 .validate()

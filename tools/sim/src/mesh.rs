@@ -137,7 +137,8 @@ impl MeshSpec {
             high = high.sup(v);
         }
         let extent = high - low;
-        if !(extent.min() > 1e-4) {
+        // Every vertex is finite here (an empty mesh gives −∞).
+        if extent.min() <= 1e-4 {
             return Err(error(
                 field,
                 &self.path,
@@ -168,7 +169,6 @@ fn read_obj(path: &Path) -> Result<Groups, String> {
         triangulate: true,
         ignore_points: true,
         ignore_lines: true,
-        ..tobj::LoadOptions::default()
     };
     // Materials do not matter to the physics: never read them.
     let (models, _) = tobj::load_obj_buf(&mut std::io::BufReader::new(file), &options, |_| {

@@ -30,9 +30,12 @@ pub(crate) struct ObjectBody {
     pub surface: Vec<[Vector3<f64>; 3]>,
 }
 
+/// Convex collision parts, each with its pose in the object frame.
+type Parts = Vec<(SharedShape, Pose)>;
+
 /// The parts of a shape, each with its pose in the object frame, and the mesh when the shape
 /// is one.
-fn parts(shape: &ObjectShape) -> Result<(Vec<(SharedShape, Pose)>, Option<LoadedMesh>), SimError> {
+fn parts(shape: &ObjectShape) -> Result<(Parts, Option<LoadedMesh>), SimError> {
     let f = |v: f64| v as f32;
     Ok((
         match shape {
