@@ -378,3 +378,65 @@ impl CatalogueObject {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ONE: &str = r#"
+[[object]]
+name = "crate"
+split = "train"
+shape = { kind = "box", size_m = [0.3, 0.4, 0.25] }
+mass_kg = 2.0
+friction = 0.6
+x_m = [0.45, 0.45]
+y_m = [-0.03, 0.03]
+yaw_deg = [-20.0, 20.0]
+"#;
+
+    #[test]
+    fn the_name_hash_is_fnv1a_so_placements_stay_the_same_across_releases() {
+        // FNV-1a 64 of "" and "a" (published test vectors).
+        assert_eq!(name_hash(""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(name_hash("a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    #[test]
+    fn corners_of_a_range_with_a_fixed_end_are_counted_once() {
+        let catalogue = Catalogue::from_toml_str(ONE, "one", Path::new(".")).expect("loads");
+        let object = &catalogue.objects()[0];
+        // x is fixed: 4 corners in y and yaw, and the centre.
+        let placements = object.corners_and_centre();
+        assert_eq!(placements.len(), 5, "{placements:?}");
+        assert!(placements
+            .iter()
+            .all(|p| p.x_m == 0.45 && object.contains(p)));
+        assert_eq!(placements[4], object.centre());
+        // A fixed range gives that value every time.
+        assert!(object.placements(4, 1).iter().all(|p| p.x_m == 0.45));
+    }
+
+    #[test]
+    fn a_missing_field_is_placed_on_its_objects_header_line() {
+        let text = format!(
+            "{ONE}{}",
+            ONE.replace("\"crate\"", "\"drum\"")
+                .replace("mass_kg = 2.0\n", "")
+        );
+        let error = Catalogue::from_toml_str(&text, "two.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            error,
+            "catalogue two.toml: object drum: line 12: missing field `mass_kg`"
+        );
+        let error = Catalogue::from_toml_str("", "empty.toml", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("empty.toml") && error.contains("object"),
+            "{error}"
+        );
+    }
+}

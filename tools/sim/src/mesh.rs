@@ -316,3 +316,32 @@ pub(crate) fn sample_triangles(
     }
     points
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn triangle_samples_are_no_farther_apart_than_the_spacing_and_include_the_corners() {
+        let triangle = [
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(0.1, 0.0, 0.0),
+            Vector3::new(0.0, 0.05, 0.0),
+        ];
+        let points = sample_triangles(&[triangle], 0.01);
+        // The longest edge is 11.2 cm: 12 steps, (12 + 1)(12 + 2) / 2 grid points.
+        assert_eq!(points.len(), 91);
+        for corner in &triangle {
+            assert!(points.iter().any(|p| (p - corner).norm() < 1e-12));
+        }
+        // Every point of the triangle is within a grid cell of a sample.
+        for (u, v) in [(0.33, 0.33), (0.9, 0.05), (0.05, 0.9)] {
+            let q = triangle[0] + (triangle[1] - triangle[0]) * u + (triangle[2] - triangle[0]) * v;
+            let nearest = points
+                .iter()
+                .map(|p| (p - q).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest <= 0.01, "{nearest}");
+        }
+    }
+}
