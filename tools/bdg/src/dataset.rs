@@ -1,4 +1,5 @@
-//! `bdg dataset`: the grasp dataset (crate `bdg_dataset`). `build` turns a dataset folder's
+//! `bdg dataset`: the grasp dataset (crate `bdg_dataset`). `generate` and `merge` make one
+//! (`crate::dataset_generate`), `build` turns a dataset folder's
 //! kept trials into training pairs, `import-avp` brings Unitree teleoperation episodes into a
 //! dataset folder in the same trial format, `show` counts and draws what is there.
 
@@ -17,6 +18,11 @@ use shm_schema::Intrinsics;
 /// `bdg dataset …`.
 #[derive(Subcommand, Debug, Clone)]
 pub enum DatasetCommand {
+    /// Demonstrations over the object catalogue (the scripted demonstrator, in lock-step in
+    /// this process): every kept trial recorded, a manifest of every trial, a report per object.
+    Generate(crate::dataset_generate::GenerateArgs),
+    /// Join shards generated with `--shard I/N` into one dataset folder.
+    Merge(crate::dataset_generate::MergeArgs),
     /// Every kept trial of DIR/manifest.json → one pair (object cloud of its first frame, 26
     /// joints at the annotated cycle): pairs.safetensors and pairs.json.
     Build(BuildArgs),
@@ -76,6 +82,8 @@ pub struct ShowArgs {
 /// Run one `bdg dataset` command.
 pub fn run(command: &DatasetCommand) -> Result<ExitCode> {
     match command {
+        DatasetCommand::Generate(args) => crate::dataset_generate::run_generate(args),
+        DatasetCommand::Merge(args) => crate::dataset_generate::run_merge(args),
         DatasetCommand::Build(args) => {
             let out = args
                 .out

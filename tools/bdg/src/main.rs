@@ -6,6 +6,7 @@
 mod bench;
 mod config;
 mod dataset;
+mod dataset_generate;
 mod demo;
 mod perceive;
 mod record;

@@ -184,10 +184,18 @@ fn split_of(object: &CatalogueObject) -> Split {
     }
 }
 
-/// The object's true geometry at the placement, as the simulator builds it.
+/// Surface sample spacing for a mesh object's geometry, m.
+const MESH_SAMPLE_SPACING_M: f64 = 0.01;
+
+/// The object's true geometry at the placement, as the simulator builds it: from its truth
+/// for the parametric kinds, from points on its surface for a mesh.
 fn true_geometry(unit: &Unit) -> Result<ObjectGeometry, String> {
     let scene = unit.object.scene(&unit.placement);
     let world = SimWorld::new(scene).map_err(|error| error.to_string())?;
+    if let ObjectShape::Mesh(_) = unit.object.shape {
+        let points = world.object_surface_points_in_torso(MESH_SAMPLE_SPACING_M);
+        return ObjectGeometry::from_cloud(&points).map_err(|error| error.to_string());
+    }
     let mut truth = ObjectTruth::zeroed();
     world.fill_object_truth(&mut truth);
     ObjectGeometry::from_object_truth(&truth).map_err(|error| error.to_string())
@@ -253,6 +261,7 @@ fn run_unit(
             &scene,
             &settings.executor,
             proposal,
+            &id,
             Some(TrialRecording {
                 writer: &mut writer,
                 frame_every_cycles: FRAME_EVERY_CYCLES,
