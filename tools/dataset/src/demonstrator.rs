@@ -170,7 +170,7 @@ pub fn demonstrate(
     let mut cycles = Vec::new();
     let outcome = run_trial_observed(
         scene.clone(),
-        config.clone(),
+        *config,
         &proposal.grasp.joints_rad,
         TrialLimits::default(),
         recording,
