@@ -14,9 +14,9 @@ use shm_schema::{ObjectTruth, RgbdFrame, Zeroable};
 
 /// Settled: the object's centre moved less than this in the last 0.1 s of the 0.5 s, m.
 const STILL_M: f64 = 1e-3;
-/// Visible: at least this many of the frame's pixels show the object first (the smallest,
-/// the 13 cm ball at the near corner of its range, shows thousands).
-const MIN_OBJECT_PIXELS: usize = 1000;
+/// Visible: at least this many of the frame's pixels show the object first (the fewest
+/// measured: the 12 cm basketball, about 41 000).
+const MIN_OBJECT_PIXELS: usize = 5000;
 
 #[test]
 fn every_catalogue_object_settles_is_seen_and_is_graspable_at_the_corners_of_its_range() {

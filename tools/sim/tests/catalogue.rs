@@ -76,14 +76,14 @@ fn the_shipped_catalogue_has_33_uniquely_named_objects_and_holds_out_the_papers_
         }
     }
     assert!(widest_box_yaw_deg >= 44.0, "{widest_box_yaw_deg}");
-    for split in [Split::Train, Split::Test] {
-        let boxes_past_30 = catalogue
-            .split(split)
+    let boxes = |keep: &dyn Fn([f64; 2]) -> bool| {
+        objects
             .iter()
-            .filter(|o| matches!(o.shape, ObjectShape::Box { .. }))
-            .count();
-        assert!(boxes_past_30 >= 3, "{split:?}: {boxes_past_30} boxes");
-    }
+            .filter(|o| matches!(o.shape, ObjectShape::Box { .. }) && keep(o.yaw_deg))
+            .count()
+    };
+    assert!(boxes(&|[_, hi]| hi > 30.0) >= 2, "boxes turned past +30°");
+    assert!(boxes(&|[lo, _]| lo < -30.0) >= 2, "boxes turned past -30°");
 }
 
 #[test]
