@@ -88,7 +88,10 @@ fn quick_generation_is_judged_deterministic_shardable_resumable_and_builds() {
     for trial in &manifest.trials {
         if trial.is_kept() {
             assert!(trial.outcome.success && trial.outcome.executor_state == "Done");
-            assert!(trial.outcome.max_lift_m.is_some_and(|m| m >= 0.05), "{trial:?}");
+            assert!(
+                trial.outcome.max_lift_m.is_some_and(|m| m >= 0.05),
+                "{trial:?}"
+            );
             assert!(trial.outcome.held_s.is_some_and(|s| s >= 2.0), "{trial:?}");
             let file = whole.join(trial.file.as_deref().expect("file"));
             assert!(file.exists(), "{}", file.display());
@@ -125,7 +128,10 @@ fn quick_generation_is_judged_deterministic_shardable_resumable_and_builds() {
         merged_files.keys().collect::<Vec<_>>()
     );
     for (name, bytes) in &whole_files {
-        assert!(bytes == &merged_files[name], "{name} differs after the merge");
+        assert!(
+            bytes == &merged_files[name],
+            "{name} differs after the merge"
+        );
     }
     // Merging the same part twice is refused: the shards would overlap.
     let again = scratch("again");
@@ -143,7 +149,8 @@ fn quick_generation_is_judged_deterministic_shardable_resumable_and_builds() {
     // A run killed before its last placement was saved: only that one runs again.
     let last_unit = placements.iter().next_back().expect("a placement").clone();
     let mut cut = manifest.clone();
-    cut.trials.retain(|t| !t.id.starts_with(&format!("{last_unit}/")));
+    cut.trials
+        .retain(|t| !t.id.starts_with(&format!("{last_unit}/")));
     cut.save(&Manifest::path_in(&whole)).expect("saved");
     let done_path = whole.join(UNITS_DONE_FILE);
     let done = std::fs::read_to_string(&done_path).expect("units done");

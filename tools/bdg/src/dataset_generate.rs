@@ -114,7 +114,7 @@ pub fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
         jobs,
         shard,
         quick: args.quick,
-        executor: config.executor.clone(),
+        executor: config.executor,
         config_toml: Some(config_toml),
         out_dir: args.out.clone(),
     };
