@@ -150,10 +150,11 @@ pub fn run_generate(args: &GenerateArgs) -> Result<ExitCode> {
     let kept: usize = report.per_object.values().map(|y| y.grasps).sum();
     let trials: usize = report.per_object.values().map(|y| y.trials).sum();
     println!(
-        "bdg dataset generate: {kept} grasps kept of {trials} trials ({} placements run now, {} resumed, {} proposals unreachable) in {:.0} s; {} and {}",
+        "bdg dataset generate: {kept} grasps kept of {trials} trials ({} placements run now, {} resumed, {} proposals unreachable, {} not run as too like a kept grasp) in {:.0} s; {} and {}",
         report.units_run,
         report.units_resumed,
         report.unreachable,
+        report.similar,
         started.elapsed().as_secs_f64(),
         report.manifest.display(),
         report_path.display()

@@ -131,6 +131,19 @@ pub struct AnnotatedGrasp {
 }
 
 impl AnnotatedGrasp {
+    /// The goal of a proposal in the same terms (its palm poses and goal joints; cycle 0).
+    pub fn of_goal(grasp: &AnalyticGrasp) -> Self {
+        let palms_m = grasp.palms_in_torso.map(|palm| {
+            let p = palm.translation.vector;
+            [p.x, p.y, p.z]
+        });
+        AnnotatedGrasp {
+            cycle: 0,
+            joints_rad: grasp.joints_rad,
+            palms_m,
+        }
+    }
+
     /// Whether `self` and `other` are distinct grasps (palms ≥ 3 cm or a finger ≥ 0.3 rad).
     pub fn distinct_from(&self, other: &AnnotatedGrasp) -> bool {
         let palms = (0..2).any(|side| {

@@ -175,6 +175,7 @@ struct UnitResult {
     unit: Unit,
     trials: Vec<Trial>,
     unreachable: usize,
+    similar: usize,
 }
 
 fn split_of(object: &CatalogueObject) -> Split {
@@ -223,10 +224,19 @@ fn run_unit(
         DatasetError::at(folder.display(), format!("cannot create it: {error}"))
     })?;
     let mut kept: Vec<AnnotatedGrasp> = Vec::new();
+    let mut kept_goals: Vec<AnnotatedGrasp> = Vec::new();
     let mut trials = Vec::new();
+    let mut similar = 0;
     for (index, proposal) in proposals.iter().enumerate() {
         if kept.len() >= plan.grasps_per_placement {
             break;
+        }
+        // A goal that is not distinct from a kept grasp's goal would end in the same grasp
+        // (seen: nine in ten such trials did): not run, counted.
+        let goal = AnnotatedGrasp::of_goal(&proposal.grasp);
+        if kept_goals.iter().any(|other| !goal.distinct_from(other)) {
+            similar += 1;
+            continue;
         }
         let number = index + 1;
         let id = trial_id(&object.name, unit.placement_number, number);
@@ -276,6 +286,7 @@ fn run_unit(
         if keep {
             if let Some(grasp) = demonstration.annotated {
                 kept.push(grasp);
+                kept_goals.push(goal);
             }
         } else {
             std::fs::remove_file(&path).map_err(|error| {
@@ -327,6 +338,7 @@ fn run_unit(
         unit: unit.clone(),
         trials,
         unreachable: unreachable.len(),
+        similar,
     })
 }
 
@@ -369,6 +381,8 @@ pub struct GenerateReport {
     pub units_resumed: usize,
     /// Proposals the analytic grasp could not solve (this run).
     pub unreachable: usize,
+    /// Proposals not run because their goal was not distinct from a kept grasp's (this run).
+    pub similar: usize,
 }
 
 impl GenerateReport {
@@ -519,6 +533,7 @@ pub fn generate(
     let next = AtomicUsize::new(0);
     let (send, receive) = mpsc::channel::<Result<UnitResult, DatasetError>>();
     let mut unreachable = 0;
+    let mut similar = 0;
     let mut first_error = None;
     let mut units_run = 0;
     std::thread::scope(|scope| {
@@ -546,6 +561,7 @@ pub fn generate(
                 Ok(result) => {
                     units_run += 1;
                     unreachable += result.unreachable;
+                    similar += result.similar;
                     kept_total += result.trials.iter().filter(|t| t.is_kept()).count();
                     trials_total += result.trials.len();
                     manifest.trials.extend(result.trials);
@@ -586,6 +602,7 @@ pub fn generate(
         units_run,
         units_resumed: resumed,
         unreachable,
+        similar,
     })
 }
 
