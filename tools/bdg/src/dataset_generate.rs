@@ -27,8 +27,11 @@ pub struct GenerateArgs {
     /// The object catalogue (default: objects/catalogue.toml as shipped, built in).
     #[arg(long, value_name = "FILE")]
     pub objects: Option<PathBuf>,
-    /// About this many kept grasps in all (the paper's dataset: 353).
-    #[arg(long, default_value_t = 350)]
+    /// Plan for up to this many kept grasps: objects × placements × --per-placement ≥ N
+    /// (placements per object within 6–20). Fewer are kept where a placement has fewer
+    /// distinct successful grasps; the default (7 placements per object, 462 at most) keeps
+    /// about the paper's 353.
+    #[arg(long, default_value_t = 440)]
     pub grasps: usize,
     /// Distinct grasps kept per placement at most (raised when 20 placements per object cannot
     /// reach --grasps).

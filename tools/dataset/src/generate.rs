@@ -38,7 +38,7 @@ pub struct GenerateSettings {
     pub catalogue: Catalogue,
     /// Where the catalogue came from, for the manifest.
     pub objects_file: String,
-    /// About this many kept grasps in all (the paper: ≈ 350).
+    /// Plan for up to this many kept grasps (objects × placements × K ≥ it).
     pub target_grasps: usize,
     /// Distinct kept grasps per placement at most.
     pub grasps_per_placement: usize,
