@@ -303,3 +303,51 @@ mod tests {
         assert!(!process_group_alive(pgid as u32));
     }
 }
+
+/// What a finished `bdg` run printed.
+#[derive(Debug, Clone)]
+pub struct BdgRun {
+    /// Exit code (None: killed by a signal).
+    pub code: Option<i32>,
+    /// Its standard output.
+    pub stdout: String,
+    /// Its standard error.
+    pub stderr: String,
+}
+
+/// Run the built `bdg` with `args`, at most `limit`; the output is echoed for the test log.
+pub fn run_bdg(args: &[&str], limit: Duration) -> BdgRun {
+    let mut command = Command::new(binary("bdg"));
+    command.args(args);
+    let output = run_with_deadline(&mut command, limit)
+        .unwrap_or_else(|timed_out| panic!("bdg {args:?}: {timed_out}"));
+    let run = BdgRun {
+        code: output.status.code(),
+        stdout: String::from_utf8_lossy(&output.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&output.stderr).into_owned(),
+    };
+    println!(
+        "bdg {args:?} → {:?}\n{}{}",
+        run.code, run.stdout, run.stderr
+    );
+    run
+}
+
+/// `bdg demo --scripted --lock-step` on the shipped configuration under `prefix`, recording
+/// the trial to `file`: the one recorded trial the recording and dataset tests start from.
+pub fn recorded_demo_command(prefix: &str, file: &Path) -> Command {
+    let mut command = Command::new(binary("bdg"));
+    command
+        .args([
+            "demo",
+            "--scripted",
+            "--lock-step",
+            "--prefix",
+            prefix,
+            "--config",
+        ])
+        .arg(repo_root().join("config/bdg.toml"))
+        .arg("--record")
+        .arg(file);
+    command
+}

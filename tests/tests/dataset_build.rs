@@ -7,13 +7,12 @@
 //! missing or truncated recording stops the build with one line naming the file.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Duration;
 
 use bdg_dataset::pairs::{Pairs, CLOUD_POINTS};
 use bdg_record::reader::{decode_all, Recording};
 use bdg_record::{json, topics};
-use bdg_tests::{binary, repo_root, run_with_deadline, unique_prefix};
+use bdg_tests::{recorded_demo_command, run_bdg, run_with_deadline, unique_prefix};
 use foxglove::messages::PointCloud;
 use prost::Message;
 use serde_json::{json as j, Value};
@@ -44,32 +43,13 @@ fn write_manifest(dir: &Path, trials: Vec<Value>) {
 }
 
 fn bdg(args: &[&str]) -> (Option<i32>, String, String) {
-    let mut command = Command::new(binary("bdg"));
-    command.args(args);
-    let output = run_with_deadline(&mut command, Duration::from_secs(120))
-        .unwrap_or_else(|timed_out| panic!("bdg {args:?}: {timed_out}"));
-    (
-        output.status.code(),
-        String::from_utf8_lossy(&output.stdout).into_owned(),
-        String::from_utf8_lossy(&output.stderr).into_owned(),
-    )
+    let run = run_bdg(args, Duration::from_secs(120));
+    (run.code, run.stdout, run.stderr)
 }
 
 fn record_trial(file: &Path) {
     let prefix = unique_prefix("dataset-trial");
-    let mut command = Command::new(binary("bdg"));
-    command
-        .args([
-            "demo",
-            "--scripted",
-            "--lock-step",
-            "--prefix",
-            &prefix,
-            "--config",
-        ])
-        .arg(repo_root().join("config/bdg.toml"))
-        .arg("--record")
-        .arg(file);
+    let mut command = recorded_demo_command(&prefix, file);
     let output = run_with_deadline(&mut command, Duration::from_secs(240))
         .unwrap_or_else(|timed_out| panic!("bdg demo --record: {timed_out}"));
     assert_eq!(

@@ -7,14 +7,13 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Duration;
 
 use bdg_dataset::generate::UNITS_DONE_FILE;
 use bdg_dataset::manifest::{Manifest, Split};
 use bdg_dataset::pairs::Pairs;
 use bdg_sim::catalogue::Catalogue;
-use bdg_tests::{binary, repo_root, run_with_deadline};
+use bdg_tests::{repo_root, run_bdg};
 
 fn scratch(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("bdg-generate-{tag}-{}", std::process::id()));
@@ -23,17 +22,8 @@ fn scratch(tag: &str) -> PathBuf {
 }
 
 fn bdg(args: &[&str]) -> (Option<i32>, String, String) {
-    let mut command = Command::new(binary("bdg"));
-    command.args(args);
-    let output = run_with_deadline(&mut command, Duration::from_secs(600))
-        .unwrap_or_else(|timed_out| panic!("bdg {args:?}: {timed_out}"));
-    let result = (
-        output.status.code(),
-        String::from_utf8_lossy(&output.stdout).into_owned(),
-        String::from_utf8_lossy(&output.stderr).into_owned(),
-    );
-    println!("bdg {args:?} → {:?}\n{}{}", result.0, result.1, result.2);
-    result
+    let run = run_bdg(args, Duration::from_secs(600));
+    (run.code, run.stdout, run.stderr)
 }
 
 fn generate(out: &Path, extra: &[&str]) -> String {

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 mod record_support;
 
-use bdg_tests::{binary, repo_root, run_with_deadline, unique_prefix};
+use bdg_tests::{binary, recorded_demo_command, repo_root, run_with_deadline, unique_prefix};
 use record_support::{
     bdg, foreign_mcap, json, number_after, observe, one_stack, path_str, read_back, scratch_dir,
     seqs, Observed,
@@ -42,19 +42,7 @@ fn trial() -> &'static Trial {
         let prefix = unique_prefix("record-trial");
         let stop = Arc::new(AtomicBool::new(false));
         let observer = observe(&prefix, Arc::clone(&stop));
-        let mut command = Command::new(binary("bdg"));
-        command
-            .args([
-                "demo",
-                "--scripted",
-                "--lock-step",
-                "--prefix",
-                &prefix,
-                "--config",
-            ])
-            .arg(repo_root().join("config/bdg.toml"))
-            .arg("--record")
-            .arg(&file);
+        let mut command = recorded_demo_command(&prefix, &file);
         let output = run_with_deadline(&mut command, Duration::from_secs(240))
             .unwrap_or_else(|timed_out| panic!("bdg demo --record: {timed_out}"));
         stop.store(true, Ordering::Relaxed);

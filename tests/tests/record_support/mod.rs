@@ -3,12 +3,11 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
-use bdg_tests::{binary, run_with_deadline};
+use bdg_tests::run_bdg;
 use serde_json::Value;
 use shm_schema::ports::{open_node, Subscriber};
 use shm_schema::{ExecutorStatus, JointState, RgbdFrame, ServiceNames};
@@ -139,14 +138,8 @@ pub fn number_after(output: &str, line_start: &str, before: &str) -> u64 {
 
 /// Run `bdg ARGS`; (exit code, stdout, stderr).
 pub fn bdg(args: &[&str]) -> (i32, String, String) {
-    let mut command = Command::new(binary("bdg"));
-    command.args(args);
-    let output = run_with_deadline(&mut command, Duration::from_secs(120))
-        .unwrap_or_else(|timed_out| panic!("bdg {args:?}: {timed_out}"));
-    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    println!("bdg {args:?}:\n{stdout}{stderr}");
-    (output.status.code().unwrap_or(-1), stdout, stderr)
+    let run = run_bdg(args, Duration::from_secs(120));
+    (run.code.unwrap_or(-1), run.stdout, run.stderr)
 }
 
 pub fn path_str(path: &Path) -> &str {
