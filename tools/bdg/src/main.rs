@@ -14,6 +14,8 @@ mod replay;
 mod show;
 mod show_png;
 mod supervisor;
+mod train;
+mod train_plot;
 mod trial;
 
 use std::path::PathBuf;
@@ -53,6 +55,9 @@ enum Commands {
     /// episodes, show counts and a contact sheet.
     #[command(subcommand)]
     Dataset(dataset::DatasetCommand),
+    /// Train the grasp model (PointNet++ + DDPM) on a dataset's pairs: loss curve,
+    /// resumable checkpoints.
+    Train(train::TrainArgs),
 }
 
 /// Options of `bdg demo`.
@@ -106,6 +111,7 @@ fn main() -> ExitCode {
         Commands::Replay(args) => replay::run(&args),
         Commands::Show(args) => show::run(&args),
         Commands::Dataset(command) => dataset::run(&command),
+        Commands::Train(args) => train::run(&args),
     };
     match result {
         Ok(code) => code,
