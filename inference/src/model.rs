@@ -279,7 +279,7 @@ impl GraspModel {
             .denoiser
             .time_term(&Tensor::from_vec(t, rows, &self.device)?)?;
         let predicted = self.denoiser.forward(&noisy, &condition_term, &time_term)?;
-        Ok((predicted - noise)?.sqr()?.mean_all()?)
+        Ok(candle_nn::loss::mse(&predicted, &noise)?)
     }
 
     /// `k` candidates for one cloud, encoded once, denoised together; each clipped to the

@@ -158,3 +158,63 @@ fn ddim_is_deterministic_and_the_ancestral_sampler_is_seeded() {
     assert_eq!(run(Sampler::Ancestral, 1), run(Sampler::Ancestral, 1));
     assert_ne!(run(Sampler::Ancestral, 1), run(Sampler::Ancestral, 2));
 }
+
+#[test]
+fn samples_are_clipped_inside_the_limits_and_a_non_finite_output_is_invalid_not_clipped() {
+    let model = small_model();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let cloud: Vec<[f32; 3]> = (0..200)
+        .map(|i| [0.4 + 0.001 * i as f32, 0.1 * (i as f32).sin(), 0.1])
+        .collect();
+    let prepared = model.prepare(&cloud, &mut rng).expect("prepare");
+    // Untrained, with the joints' spread inflated: most values land outside the limits.
+    let mut wide = model.normalisation().clone();
+    wide.joint_std_rad = vec![10.0; DOF];
+    let wide_model = GraspModel::new(model.config(), wide, 7, &Device::Cpu).expect("model");
+    let samples = wide_model
+        .sample(&prepared, 8, Sampler::Ddim(5), &mut rng)
+        .expect("sample");
+    assert!(samples.iter().any(|s| s.clipped > 0));
+    for sample in &samples {
+        assert!(sample.invalid.is_none());
+        assert!(shm_schema::validate_goal(&sample.joints_rad).is_ok());
+    }
+    // A NaN weight in the denoiser's last layer: every output is NaN → every candidate
+    // invalid, its values left as sampled (the executor's goal check still refuses them).
+    let poisoned = small_model();
+    poisoned
+        .params()
+        .assign(|name| {
+            let var = poisoned
+                .params()
+                .vars()
+                .iter()
+                .find(|(n, _)| n == name)
+                .and_then(|(_, v)| v.as_tensor().copy().ok())?
+                .detach();
+            if name == "denoiser.3.bias" {
+                Some((var.ones_like().ok()? * f64::NAN).ok()?)
+            } else {
+                Some(var)
+            }
+        })
+        .expect("assign");
+    let samples = poisoned
+        .sample(&prepared, 4, Sampler::Ddim(5), &mut rng)
+        .expect("sample");
+    for sample in &samples {
+        let reason = sample.invalid.as_deref().expect("invalid");
+        assert!(
+            reason.contains("not finite") || reason.contains("NaN"),
+            "{reason}"
+        );
+        assert!(sample.joints_rad.iter().any(|v| v.is_nan()));
+        assert!(shm_schema::validate_goal(&sample.joints_rad).is_err());
+    }
+    // A cloud that is too small or holds a NaN is refused before the network runs.
+    assert!(model.prepare(&cloud[..50], &mut rng).is_err());
+    let mut bad = cloud.clone();
+    bad[7][1] = f32::NAN;
+    let error = model.prepare(&bad, &mut rng).expect_err("nan").to_string();
+    assert!(error.contains("point 7"), "{error}");
+}

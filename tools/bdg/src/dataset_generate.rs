@@ -28,13 +28,13 @@ pub struct GenerateArgs {
     #[arg(long, value_name = "FILE")]
     pub objects: Option<PathBuf>,
     /// Plan for up to this many kept grasps: objects × placements × --per-placement ≥ N
-    /// (placements per object within 6–20). Fewer are kept where a placement has fewer
-    /// distinct successful grasps; the default (7 placements per object, 462 at most) keeps
-    /// about the paper's 353.
+    /// (at least 6 placements per object). Fewer are kept where a placement has fewer
+    /// distinct successful grasps (1.5 per placement on average at 2): the default (7
+    /// placements per object, 462 at most) keeps about the paper's 353; `--grasps 2700`
+    /// keeps about 2000.
     #[arg(long, default_value_t = 440)]
     pub grasps: usize,
-    /// Distinct grasps kept per placement at most (raised when 20 placements per object cannot
-    /// reach --grasps).
+    /// Distinct grasps kept per placement at most.
     #[arg(long, default_value_t = 2)]
     pub per_placement: usize,
     /// Worker threads (default: the cores available).

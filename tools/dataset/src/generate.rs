@@ -26,8 +26,10 @@ use crate::error::DatasetError;
 use crate::manifest::{GraspSpec, Manifest, Outcome, Placement, Split, Trial};
 use crate::trial::TrialRecording;
 
-/// Placements per object at least, and at most (the paper: 6–20).
-pub const PLACEMENTS_RANGE: (usize, usize) = (6, 20);
+/// Placements per object at least (the paper: 6–20). There is no upper bound: a larger
+/// `--grasps` takes more placements rather than more grasps per placement, because the
+/// demonstrator finds 1.5 distinct successful grasps per placement on average.
+pub const MIN_PLACEMENTS: usize = 6;
 /// A camera frame every this many cycles after the first (1 s): a dataset stays small.
 pub const FRAME_EVERY_CYCLES: u64 = 50;
 
@@ -86,7 +88,8 @@ pub struct Plan {
 
 impl Plan {
     /// The plan for `settings`: P placements per object and K grasps per placement with
-    /// objects × P × K ≈ the target, P within [`PLACEMENTS_RANGE`] (K grows when P is capped).
+    /// objects × P × K ≥ the target, P at least [`MIN_PLACEMENTS`] and as many as the target
+    /// needs at the given K.
     pub fn new(settings: &GenerateSettings) -> Result<Plan, DatasetError> {
         let all = settings.catalogue.objects();
         if all.is_empty() {
@@ -105,10 +108,7 @@ impl Plan {
             let objects = all.to_vec();
             let k = settings.grasps_per_placement.max(1);
             let per_object = settings.target_grasps.div_ceil(objects.len());
-            let p = per_object
-                .div_ceil(k)
-                .clamp(PLACEMENTS_RANGE.0, PLACEMENTS_RANGE.1);
-            let k = k.max(per_object.div_ceil(p));
+            let p = per_object.div_ceil(k).max(MIN_PLACEMENTS);
             (objects, p, k)
         };
         let mut units = Vec::new();
