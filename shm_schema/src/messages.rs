@@ -302,6 +302,64 @@ pub struct GraspCandidate {
     pub reserved: u32,
 }
 
+/// Why a producer offers no candidate to execute: the [`GraspSet::invalid_reason`] of a set
+/// flagged invalid. A receiver refuses such a set whatever its candidates say.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraspSetReason {
+    /// The set is not flagged: its candidates' flags say which may run.
+    None = 0,
+    /// The producer has no model (its checkpoint failed to load).
+    ModelUnavailable = 1,
+    /// The cloud was flagged by perception (its status is not Valid).
+    CloudFlagged = 2,
+    /// The cloud had fewer points than the model needs.
+    CloudTooSmall = 3,
+    /// A point of the cloud was NaN or infinite.
+    CloudNonFinite = 4,
+    /// Every sampled candidate held a non-finite value.
+    NonFiniteOutput = 5,
+    /// Every candidate was rejected by the producer's ranking (unreachable, colliding, …).
+    NoFeasibleCandidate = 6,
+    /// Synthesis itself failed (a tensor operation).
+    SynthesisFailed = 7,
+}
+
+impl GraspSetReason {
+    /// Every reason, in wire order.
+    pub const ALL: [GraspSetReason; 8] = [
+        GraspSetReason::None,
+        GraspSetReason::ModelUnavailable,
+        GraspSetReason::CloudFlagged,
+        GraspSetReason::CloudTooSmall,
+        GraspSetReason::CloudNonFinite,
+        GraspSetReason::NonFiniteOutput,
+        GraspSetReason::NoFeasibleCandidate,
+        GraspSetReason::SynthesisFailed,
+    ];
+
+    /// Decode the wire value.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        Self::ALL.get(value as usize).copied()
+    }
+
+    /// What it means, for people.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            GraspSetReason::None => "not flagged",
+            GraspSetReason::ModelUnavailable => "the producer has no model (it failed to load)",
+            GraspSetReason::CloudFlagged => "the object cloud was flagged by perception",
+            GraspSetReason::CloudTooSmall => "the object cloud has too few points",
+            GraspSetReason::CloudNonFinite => "the object cloud holds a non-finite point",
+            GraspSetReason::NonFiniteOutput => "every sampled candidate was non-finite",
+            GraspSetReason::NoFeasibleCandidate => {
+                "the ranking rejected every candidate (unreachable or colliding)"
+            }
+            GraspSetReason::SynthesisFailed => "synthesis failed",
+        }
+    }
+}
+
 /// Candidate grasps for one observation, from inference (or the launcher's analytic grasp).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -310,10 +368,12 @@ pub struct GraspSet {
     pub header: Header,
     /// `seq` of the [`ObjectCloud`] it was computed from (0 = none).
     pub cloud_seq: u64,
-    /// Number of filled candidates, 1..=[`MAX_GRASPS`].
+    /// Number of filled candidates, 1..=[`MAX_GRASPS`]; 0 only in a set flagged invalid that
+    /// has nothing to show.
     pub count: u32,
-    /// Keeps the layout explicit; always 0.
-    pub reserved: u32,
+    /// A [`GraspSetReason`] as u32: 0 for a usable set, else why the producer has no
+    /// candidate to offer (the set is refused whatever its candidates say).
+    pub invalid_reason: u32,
     /// Candidates, the first `count` filled.
     pub candidates: [GraspCandidate; MAX_GRASPS],
 }
@@ -331,6 +391,16 @@ impl GraspSet {
             reserved: 0,
         };
         set
+    }
+
+    /// The producer's flag: None for a usable set (unknown wire values read as
+    /// [`GraspSetReason::SynthesisFailed`]: flagged, cause unknown).
+    pub fn flagged(&self) -> Option<GraspSetReason> {
+        match GraspSetReason::from_u32(self.invalid_reason) {
+            Some(GraspSetReason::None) => None,
+            Some(reason) => Some(reason),
+            None => Some(GraspSetReason::SynthesisFailed),
+        }
     }
 }
 
@@ -563,6 +633,20 @@ mod tests {
         let mut frame = Box::new(core::mem::MaybeUninit::<RgbdFrame>::uninit());
         let frame = RgbdFrame::zero_in_place(&mut frame);
         assert!(frame.depth_mm.iter().all(|&d| d == 0));
+    }
+
+    #[test]
+    fn grasp_set_reasons_round_trip_and_an_unknown_one_still_flags_the_set() {
+        for (index, reason) in GraspSetReason::ALL.iter().enumerate() {
+            assert_eq!(*reason as u32, index as u32);
+            assert_eq!(GraspSetReason::from_u32(index as u32), Some(*reason));
+        }
+        let mut set = GraspSet::zeroed();
+        assert_eq!(set.flagged(), None);
+        set.invalid_reason = GraspSetReason::CloudTooSmall as u32;
+        assert_eq!(set.flagged(), Some(GraspSetReason::CloudTooSmall));
+        set.invalid_reason = 99;
+        assert_eq!(set.flagged(), Some(GraspSetReason::SynthesisFailed));
     }
 
     #[test]

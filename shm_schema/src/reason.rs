@@ -80,11 +80,14 @@ pub enum ReasonCode {
     /// (`value` = how far the object holds the palms apart now, m, `limit` = the least allowed,
     /// m: a fraction of that when the lift began).
     NoLoadSlid = 24,
+    /// A grasp set was flagged invalid by its producer as a whole (`value` = its
+    /// `GraspSetReason` as a number: why the producer has no candidate to offer).
+    GraspSetFlaggedInvalid = 25,
 }
 
 impl ReasonCode {
     /// Every code, in wire order.
-    pub const ALL: [ReasonCode; 25] = {
+    pub const ALL: [ReasonCode; 26] = {
         use ReasonCode::*;
         [
             None,
@@ -112,6 +115,7 @@ impl ReasonCode {
             RearmRefused,
             NoLoadRelaxed,
             NoLoadSlid,
+            GraspSetFlaggedInvalid,
         ]
     };
 
@@ -326,6 +330,11 @@ impl core::fmt::Display for Reason {
             ReasonCode::Malformed => {
                 write!(f, "a message field holds {value}, which means nothing")
             }
+            ReasonCode::GraspSetFlaggedInvalid => write!(
+                f,
+                "grasp set flagged invalid by its producer: {}",
+                crate::validate::describe_set_reason(value as u32)
+            ),
             ReasonCode::RearmRefused if value.is_nan() => write!(
                 f,
                 "rearm refused: only Fault, Failed or Done can be re-armed, not {stage}"

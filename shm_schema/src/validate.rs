@@ -6,7 +6,8 @@
 
 use crate::layout::{DOF, HAND_DOF, JOINT_LIMITS, JOINT_NAMES};
 use crate::messages::{
-    grasp_flags, CommandMode, GraspSet, HandSense, JointCommand, JointState, MAX_GRASPS,
+    grasp_flags, CommandMode, GraspSet, GraspSetReason, HandSense, JointCommand, JointState,
+    MAX_GRASPS,
 };
 use crate::reason::{Reason, ReasonCode};
 use crate::tactile::{TAXELS_PER_HAND, TAXEL_MAX_RAW};
@@ -90,6 +91,12 @@ pub enum ValidationError {
     /// A grasp set had no candidate flagged valid.
     #[error("grasp set holds no candidate flagged valid")]
     NoValidCandidate,
+    /// The whole set was flagged invalid by its producer ([`GraspSet::invalid_reason`]).
+    #[error("grasp set is flagged invalid by its producer: {}", describe_set_reason(*.reason))]
+    SetFlaggedInvalid {
+        /// The [`GraspSetReason`] as u32.
+        reason: u32,
+    },
     /// A candidate was not flagged valid by its producer.
     #[error("candidate {candidate} is flagged invalid by its producer")]
     FlaggedInvalid {
@@ -171,6 +178,13 @@ impl ValidationError {
             ValidationError::NoValidCandidate => {
                 Reason::new(ReasonCode::NoValidCandidate, none, 0.0, 0.0, cycle)
             }
+            ValidationError::SetFlaggedInvalid { reason } => Reason::new(
+                ReasonCode::GraspSetFlaggedInvalid,
+                none,
+                f64::from(reason),
+                0.0,
+                cycle,
+            ),
             ValidationError::FlaggedInvalid { candidate } => Reason::new(
                 ReasonCode::CandidateFlaggedInvalid,
                 none,
@@ -188,6 +202,14 @@ impl ValidationError {
                 Reason::new(ReasonCode::Malformed, none, f64::NAN, 0.0, cycle)
             }
         }
+    }
+}
+
+/// A [`GraspSetReason`] wire value as words (an unknown value says so).
+pub fn describe_set_reason(reason: u32) -> String {
+    match GraspSetReason::from_u32(reason) {
+        Some(known) => format!("{} (reason {reason})", known.describe()),
+        None => format!("unknown reason {reason}"),
     }
 }
 
@@ -307,11 +329,17 @@ impl RankedCandidates {
     }
 }
 
-/// A grasp set: count in range, and every candidate checked — flagged valid by its producer and
-/// its goal passing [`validate_goal`] — the executable ones ranked by score (a non-finite score
-/// ranks last). Fails when the count is out of range or no candidate is executable (then with
-/// the first valid-flagged candidate's goal error, or NoValidCandidate).
+/// A grasp set: not flagged invalid by its producer, count in range, and every candidate
+/// checked — flagged valid by its producer and its goal passing [`validate_goal`] — the
+/// executable ones ranked by score (a non-finite score ranks last). Fails when the set is
+/// flagged, the count is out of range or no candidate is executable (then with the first
+/// valid-flagged candidate's goal error, or NoValidCandidate).
 pub fn validate_grasp_set(set: &GraspSet) -> Result<RankedCandidates, ValidationError> {
+    if set.invalid_reason != GraspSetReason::None as u32 {
+        return Err(ValidationError::SetFlaggedInvalid {
+            reason: set.invalid_reason,
+        });
+    }
     if set.count == 0 || set.count as usize > MAX_GRASPS {
         return Err(ValidationError::BadCount {
             count: set.count,
@@ -382,7 +410,7 @@ pub fn check_newer(seq: u64, last_seq: u64) -> Result<(), ValidationError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::messages::{GraspCandidate, Zeroable};
+    use crate::messages::{GraspCandidate, Header, Zeroable};
 
     fn mid_pose() -> [f64; DOF] {
         let mut q = [0.0; DOF];
@@ -506,6 +534,28 @@ mod tests {
             validate_grasp_set(&set),
             Err(ValidationError::NoValidCandidate)
         );
+    }
+
+    #[test]
+    fn a_set_flagged_invalid_is_refused_even_with_a_valid_candidate() {
+        let mut set = GraspSet::one_candidate(&mid_pose(), Header::default());
+        assert!(validate_grasp_set(&set).is_ok());
+        set.invalid_reason = GraspSetReason::NoFeasibleCandidate as u32;
+        let error = validate_grasp_set(&set).expect_err("flagged");
+        assert_eq!(
+            error,
+            ValidationError::SetFlaggedInvalid {
+                reason: GraspSetReason::NoFeasibleCandidate as u32
+            }
+        );
+        assert!(error.to_string().contains("rejected every candidate"), "{error}");
+        // An invalid set may have nothing to show: flagged wins over the count.
+        set.count = 0;
+        set.invalid_reason = GraspSetReason::CloudFlagged as u32;
+        let reason = validate_grasp_set(&set).expect_err("flagged").to_reason(4);
+        assert_eq!(reason.code(), ReasonCode::GraspSetFlaggedInvalid);
+        assert_eq!(reason.value, 2.0);
+        assert!(reason.to_string().contains("flagged by perception"), "{reason}");
     }
 
     #[test]

@@ -175,6 +175,8 @@ pub fn grasp_set(set: &GraspSet) -> Value {
         "header": header(&set.header),
         "cloud_seq": set.cloud_seq,
         "count": set.count,
+        "invalid_reason": set.invalid_reason,
+        "invalid_reason_name": set.flagged().map_or("None".to_string(), |r| format!("{r:?}")),
         "candidates": candidates,
     })
 }
@@ -489,6 +491,11 @@ pub fn decode_grasp_set(bytes: &[u8]) -> Result<Box<GraspSet>, DecodeError> {
     set.header = read_header(&f)?;
     set.cloud_seq = f.u64("cloud_seq")?;
     set.count = f.u32("count")?;
+    // Recordings made before grasp sets carried a reason have none: not flagged.
+    set.invalid_reason = match f.map.get("invalid_reason") {
+        Some(_) => f.u32("invalid_reason")?,
+        None => 0,
+    };
     let candidates = items(f.get("candidates")?, "candidates", MAX_GRASPS)?;
     for (index, (slot, item)) in set.candidates.iter_mut().zip(candidates).enumerate() {
         let c = Fields::of(item, &format!("candidates[{index}]"))?;

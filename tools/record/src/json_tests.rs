@@ -193,6 +193,25 @@ fn sense_truth_goals_operator_and_faults_round_trip() {
         *decode_grasp_set(value.to_string().as_bytes()).expect("decodes"),
         set
     );
+    let mut flagged = set;
+    flagged.count = 0;
+    flagged.invalid_reason = shm_schema::GraspSetReason::CloudTooSmall as u32;
+    let value = super::grasp_set(&flagged);
+    check(schemas::GRASP_SET, &value);
+    assert_eq!(value["invalid_reason_name"], "CloudTooSmall");
+    assert_eq!(
+        *decode_grasp_set(value.to_string().as_bytes()).expect("decodes"),
+        flagged
+    );
+    // A recording from before the field existed reads as not flagged.
+    let mut old = super::grasp_set(&set);
+    old.as_object_mut().expect("object").remove("invalid_reason");
+    assert_eq!(
+        decode_grasp_set(old.to_string().as_bytes())
+            .expect("decodes")
+            .invalid_reason,
+        0
+    );
 
     let command = OperatorCommand {
         header: Header::now(2, source::LAUNCHER),

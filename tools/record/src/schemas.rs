@@ -164,9 +164,11 @@ fn schema_value(name: &str) -> Option<Value> {
             }),
         ),
         GRASP_SET => object(
-            "candidate grasps; all 16 slots, the first `count` filled",
+            "candidate grasps; all 16 slots, the first `count` filled; invalid_reason != 0: the \
+             producer flagged the whole set (shm_schema::GraspSetReason)",
             json!({
                 "header": header(), "cloud_seq": uint(), "count": uint(),
+                "invalid_reason": uint(), "invalid_reason_name": string(),
                 "candidates": array(object(
                     "26 goal joints, score, flags (1 valid, 2 clipped)",
                     json!({"joints_rad": q26(), "score": float(), "flags": uint()}),
