@@ -141,6 +141,18 @@ impl ArmChain {
         self.frames(q).palm
     }
 
+    /// The pregrasp palm pose of an arm at `q`: its palm backed off `backoff_m` along its
+    /// own normal, orientation kept (the executor's q2 target, solved with
+    /// [`IkParams::pregrasp`](crate::IkParams::pregrasp) from `q`).
+    pub fn pregrasp_pose(&self, q: &[f64; ARM_JOINTS], backoff_m: f64) -> Isometry3<f64> {
+        let palm = self.palm_pose(q);
+        let normal = palm.rotation * Vector3::z();
+        Isometry3::from_parts(
+            Translation3::from(palm.translation.vector - backoff_m * normal),
+            palm.rotation,
+        )
+    }
+
     /// Outward palm normal (palm +z, the direction the palm pushes) in the torso frame.
     pub fn palm_normal(&self, q: &[f64; ARM_JOINTS]) -> Vector3<f64> {
         self.palm_pose(q).rotation * Vector3::z()

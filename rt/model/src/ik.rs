@@ -60,7 +60,28 @@ impl Default for IkParams {
     }
 }
 
+/// Iteration budget of [`IkParams::pregrasp`].
+pub const PREGRASP_IK_ITERATIONS: usize = 150;
+
 impl IkParams {
+    /// How the executor solves a candidate's pregrasp (the goal's palm backed off along its
+    /// normal), and so how anything that predicts whether the executor can plan a candidate
+    /// (inference's ranking) must solve it: from the goal's own joints only, no restarts —
+    /// q2 must lie next to q* in joint space (a far-away solution would make the insertion
+    /// sweep) — to 1 mm and 0.01 rad, within [`PREGRASP_IK_ITERATIONS`], which bounds the time
+    /// one unplannable candidate takes inside a cycle (at most ≈ 4 ms for both arms, against
+    /// 3–12 ms per arm with restarts).
+    pub fn pregrasp() -> Self {
+        Self {
+            position_tolerance_m: 1e-3,
+            orientation_tolerance_rad: 1e-2,
+            max_iterations: PREGRASP_IK_ITERATIONS,
+            iterations_per_seed: PREGRASP_IK_ITERATIONS,
+            max_restarts: 0,
+            ..Self::default()
+        }
+    }
+
     /// Default settings, but for the palm position only.
     pub fn position_only() -> Self {
         Self {

@@ -28,7 +28,7 @@ use shm_schema::{JointLimit, Side, DOF, HAND_VELOCITY_RAD_S, JOINT_LIMITS, JOINT
 
 pub use chain::{ArmChain, ChainJoint, Matrix6x7, ARM_JOINTS};
 pub use error::{IkError, ModelError};
-pub use ik::{IkParams, IkSolution};
+pub use ik::{IkParams, IkSolution, PREGRASP_IK_ITERATIONS};
 
 use tree::{KinematicTree, Motion, Source, TreeJoint};
 

@@ -6,7 +6,7 @@
 //! joint space; each lasts long enough that neither palm's straight-line displacement exceeds
 //! the stage's palm speed and no joint exceeds its share of the velocity limit.
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::Isometry3;
 use shm_schema::{JointLimit, Reason, ReasonCode, Side, DOF};
 
 use super::config::ExecutorConfig;
@@ -80,36 +80,14 @@ pub fn segment_duration(
     duration
 }
 
-/// `pose` moved by `offset` (torso frame), orientation kept.
-fn shifted(pose: &Isometry3<f64>, offset: &Vector3<f64>) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::from(pose.translation.vector + offset),
-        pose.rotation,
-    )
-}
-
-/// Iteration budget of the pre-grasp IK.
-const PREGRASP_IK_ITERATIONS: usize = 150;
-
 fn solve(
     arm: &ArmChain,
     target: &Isometry3<f64>,
     seed: &[f64; ARM_JOINTS],
     cycle: u64,
 ) -> Result<[f64; ARM_JOINTS], Reason> {
-    // From the goal's own joints only, no restarts: q2 must lie next to q* in joint space (a
-    // far-away solution would make the insertion sweep), and the budget bounds the time one
-    // unplannable candidate takes inside a cycle (at most ≈ 4 ms for both arms here, against
-    // 3–12 ms per arm with restarts).
-    let params = IkParams {
-        position_tolerance_m: 1e-3,
-        orientation_tolerance_rad: 1e-2,
-        max_iterations: PREGRASP_IK_ITERATIONS,
-        iterations_per_seed: PREGRASP_IK_ITERATIONS,
-        max_restarts: 0,
-        ..IkParams::default()
-    };
-    solve_with(arm, target, seed, &params, cycle)
+    // The model crate owns this rule (inference's ranking predicts plannability with it).
+    solve_with(arm, target, seed, &IkParams::pregrasp(), cycle)
 }
 
 fn solve_with(
@@ -161,9 +139,7 @@ pub fn plan_grasp(
         for arm in arms {
             let side = arm.side();
             let goal_arm = arm_q(side, goal_rad);
-            let palm = arm.palm_pose(&goal_arm);
-            let normal = palm.rotation * Vector3::z();
-            let pregrasp = shifted(&palm, &(-config.pregrasp_backoff_m * normal));
+            let pregrasp = arm.pregrasp_pose(&goal_arm, config.pregrasp_backoff_m);
             let q2_arm = solve(arm, &pregrasp, &goal_arm, cycle)?;
             // q1: the arms lifted laterally — the rest pose with the shoulders abducted —
             // so the hands rise beside the body, never forward under the table's edge.
