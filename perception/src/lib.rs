@@ -31,6 +31,7 @@ pub mod error;
 pub mod mask;
 mod rng;
 pub mod segment;
+pub mod serve;
 pub mod synthetic;
 
 use std::time::{Duration, Instant};
