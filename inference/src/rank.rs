@@ -1,0 +1,590 @@
+//! Ranking sampled candidates by what the executor can do with them.
+//!
+//! The paper has no ranking, and a diffusion sample is only a guess: BimanGrasp-style
+//! pipelines fail on poses that cannot be reached or that collide. Each candidate is scored
+//! from the robot model and the cloud alone (what the robot's sensors give, never the
+//! simulator's truth):
+//!
+//! - FK of both palms: the normals opposed, each pointing toward the cloud's centroid (the
+//!   palms face each other across the object), each palm's distance to the nearest cloud
+//!   point (on the surface, not in the air) and which side of it the palm is on (not through
+//!   the surface, inside the object);
+//! - clearance above the table: each palm, and the lowest corner of each hand's collision
+//!   boxes (fingers included), over the table plane (configured, or the cloud's lowest
+//!   points: the object stands on the table);
+//! - the executor's pregrasp q2 — the goal's palm backed off along its normal — solvable by
+//!   IK exactly as the executor solves it ([`IkParams::pregrasp`]);
+//! - the arm joints' margin to their limits.
+//!
+//! A candidate that fails a threshold is rejected with a reason stating the value and the
+//! limit in their units; a non-finite sample is always rejected, and ranks last. The rest are
+//! ordered by a score that rewards opposition, facing, contact and margins. Ranking 16
+//! candidates costs a few milliseconds (two IK solves of at most 150 iterations each per
+//! candidate, a brute-force nearest point over the cloud, one FK of the hands).
+
+use std::collections::HashMap;
+
+use bdg_model::{arm_q, hand_base_link, IkError, IkParams, RobotModel};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use shm_schema::{validate_goal, Side, DOF, JOINT_LIMITS};
+
+use crate::error::InferenceError;
+use crate::model::Sample;
+
+/// Fraction of the cloud's points below the table estimate: the object's lowest points stand
+/// on the table; a quantile, not the minimum, so one stray point below it does not count.
+pub const TABLE_QUANTILE: f64 = 0.02;
+
+/// Thresholds and weights of the ranking. Defaults are the executor's own figures where it has
+/// one (the pregrasp back-off) and otherwise chosen so that the analytic grasp of every shipped
+/// object passes with margin.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RankConfig {
+    /// The executor's pregrasp back-off along each palm normal, m
+    /// (`ExecutorConfig::pregrasp_backoff_m`, 0.08 as shipped).
+    pub pregrasp_backoff_m: f64,
+    /// Least −(n_left · n_right): the palm normals must be this close to opposed (0.5: within
+    /// 60°).
+    pub min_opposition_cos: f64,
+    /// Least cosine between each palm normal and the direction from the palm to the cloud's
+    /// centroid (0.5: within 60°).
+    pub min_facing_cos: f64,
+    /// Farthest a palm may be from the nearest cloud point, m.
+    pub max_surface_distance_m: f64,
+    /// Farthest the nearest cloud point may lie behind a palm, along its normal, m: more, and
+    /// the palm has passed through the surface into the object.
+    pub max_penetration_m: f64,
+    /// Table height in the torso frame, m; absent: the cloud's lowest points
+    /// ([`TABLE_QUANTILE`]).
+    pub table_z_m: Option<f64>,
+    /// Least height of each palm origin above the table, m.
+    pub min_palm_clearance_m: f64,
+    /// Least height of the lowest corner of each hand's collision boxes (fingers included)
+    /// above the table, m (negative: a finger under the table top).
+    pub min_hand_clearance_m: f64,
+    /// Least distance of every arm joint to its limits, rad (0: at a limit is executable).
+    pub min_joint_margin_rad: f64,
+    /// Score per metre of the palms' mean distance to the surface (subtracted).
+    pub surface_weight_per_m: f64,
+    /// Score per radian of joint margin, counted up to [`RankConfig::margin_cap_rad`].
+    pub margin_weight_per_rad: f64,
+    /// Joint margin beyond which more margin scores nothing, rad.
+    pub margin_cap_rad: f64,
+    /// Score per metre of hand clearance above the table, counted up to
+    /// [`RankConfig::clearance_cap_m`].
+    pub clearance_weight_per_m: f64,
+    /// Hand clearance beyond which more scores nothing, m.
+    pub clearance_cap_m: f64,
+}
+
+impl Default for RankConfig {
+    fn default() -> Self {
+        RankConfig {
+            pregrasp_backoff_m: 0.08,
+            min_opposition_cos: 0.5,
+            min_facing_cos: 0.5,
+            max_surface_distance_m: 0.10,
+            max_penetration_m: 0.02,
+            table_z_m: None,
+            min_palm_clearance_m: 0.03,
+            min_hand_clearance_m: 0.0,
+            min_joint_margin_rad: 0.0,
+            surface_weight_per_m: 10.0,
+            margin_weight_per_rad: 1.0,
+            margin_cap_rad: 0.2,
+            clearance_weight_per_m: 4.0,
+            clearance_cap_m: 0.05,
+        }
+    }
+}
+
+impl RankConfig {
+    /// Every value finite and in its range.
+    pub fn validate(&self) -> Result<(), InferenceError> {
+        let named = [
+            ("pregrasp_backoff_m", self.pregrasp_backoff_m, 0.0, 1.0),
+            ("min_opposition_cos", self.min_opposition_cos, -1.0, 1.0),
+            ("min_facing_cos", self.min_facing_cos, -1.0, 1.0),
+            ("max_surface_distance_m", self.max_surface_distance_m, 0.0, 10.0),
+            ("max_penetration_m", self.max_penetration_m, 0.0, 1.0),
+            ("min_palm_clearance_m", self.min_palm_clearance_m, -1.0, 1.0),
+            ("min_hand_clearance_m", self.min_hand_clearance_m, -1.0, 1.0),
+            ("min_joint_margin_rad", self.min_joint_margin_rad, 0.0, 1.0),
+            ("surface_weight_per_m", self.surface_weight_per_m, 0.0, 1e3),
+            ("margin_weight_per_rad", self.margin_weight_per_rad, 0.0, 1e3),
+            ("margin_cap_rad", self.margin_cap_rad, 0.0, 1.0),
+            ("clearance_weight_per_m", self.clearance_weight_per_m, 0.0, 1e3),
+            ("clearance_cap_m", self.clearance_cap_m, 0.0, 1.0),
+        ];
+        for (name, value, low, high) in named {
+            // NaN fails both comparisons.
+            if !(value >= low && value <= high) {
+                return Err(InferenceError::Config(format!(
+                    "rank {name} = {value} is outside [{low}, {high}]"
+                )));
+            }
+        }
+        if let Some(z) = self.table_z_m {
+            if !z.is_finite() {
+                return Err(InferenceError::Config(format!(
+                    "rank table_z_m = {z} m is not finite"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the ranking measured of one candidate, per side `[left, right]` where it is per palm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RankTerms {
+    /// −(n_left · n_right): 1 when the palm normals are exactly opposed.
+    pub palms_opposed_cos: f64,
+    /// Cosine between each palm normal and the direction from that palm to the cloud's centroid.
+    pub facing_cos: [f64; 2],
+    /// Each palm's distance to the nearest cloud point, m.
+    pub surface_distance_m: [f64; 2],
+    /// How far that nearest point lies in front of each palm, along its normal, m (negative:
+    /// behind it, the palm inside the object).
+    pub surface_ahead_m: [f64; 2],
+    /// Each palm origin's height above the table, m.
+    pub palm_clearance_m: [f64; 2],
+    /// The lowest corner of each hand's collision boxes above the table, m.
+    pub hand_clearance_m: [f64; 2],
+    /// Whether each arm's pregrasp IK converged (as the executor's would).
+    pub pregrasp_solved: [bool; 2],
+    /// Each pregrasp IK's remaining palm position error, m.
+    pub pregrasp_residual_m: [f64; 2],
+    /// Each pregrasp IK's remaining palm orientation error, rad.
+    pub pregrasp_residual_rad: [f64; 2],
+    /// Smallest distance of any arm joint to its limits, rad.
+    pub joint_margin_rad: f64,
+    /// Values the sampler clipped to the joint limits.
+    pub clipped: usize,
+}
+
+/// One candidate with its rank.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RankedCandidate {
+    /// Its index in the samples ranked.
+    pub sample: usize,
+    /// Higher is better; `-inf` for a non-finite sample (never published).
+    pub score: f64,
+    /// The measurements (None for a non-finite sample).
+    pub terms: Option<RankTerms>,
+    /// Why the executor should not run it, with values and limits in their units.
+    pub rejection: Option<String>,
+}
+
+impl RankedCandidate {
+    /// Whether it passed every check.
+    pub fn accepted(&self) -> bool {
+        self.rejection.is_none()
+    }
+}
+
+/// A collision-box corner of a hand link, in that link's frame.
+#[derive(Debug, Clone)]
+struct HandCorner {
+    link: String,
+    corner_in_link: Point3<f64>,
+}
+
+/// The ranking for one robot model: the hands' collision corners found once.
+#[derive(Debug, Clone)]
+pub struct Ranker<'a> {
+    model: &'a RobotModel,
+    config: RankConfig,
+    hands: [Vec<HandCorner>; 2],
+}
+
+/// The cloud as the ranking uses it.
+struct CloudContext<'c> {
+    points: &'c [[f32; 3]],
+    centroid: Vector3<f64>,
+    table_z_m: f64,
+}
+
+/// The corners of every collision box of the links below `side`'s hand base (its palm and
+/// fingers), in their own link frames. A mesh-only URDF gives none (the hand clearance is then
+/// that of the palm origin).
+fn hand_corners(model: &RobotModel, side: Side) -> Vec<HandCorner> {
+    let urdf = model.urdf();
+    let parent: HashMap<&str, &str> = urdf
+        .joints
+        .iter()
+        .map(|j| (j.child.link.as_str(), j.parent.link.as_str()))
+        .collect();
+    let base = hand_base_link(side);
+    let mut corners = Vec::new();
+    for link in urdf
+        .links
+        .iter()
+        .filter(|link| descends_from(&parent, &link.name, base))
+    {
+        for collision in &link.collision {
+            let urdf_rs::Geometry::Box { size } = &collision.geometry else {
+                continue;
+            };
+            let [x, y, z] = collision.origin.xyz.0;
+            let [roll, pitch, yaw] = collision.origin.rpy.0;
+            let box_in_link = Isometry3::from_parts(
+                Translation3::new(x, y, z),
+                UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+            );
+            for corner in 0..8 {
+                let sign = |bit: usize| if corner & bit == 0 { -0.5 } else { 0.5 };
+                let local = Point3::new(sign(1) * size[0], sign(2) * size[1], sign(4) * size[2]);
+                corners.push(HandCorner {
+                    link: link.name.clone(),
+                    corner_in_link: box_in_link * local,
+                });
+            }
+        }
+    }
+    corners
+}
+
+/// Whether `link` is `ancestor` or below it, walking up `parent` (child → parent link).
+fn descends_from<'u>(parent: &HashMap<&'u str, &'u str>, link: &'u str, ancestor: &str) -> bool {
+    let mut name = link;
+    loop {
+        if name == ancestor {
+            return true;
+        }
+        match parent.get(name) {
+            Some(up) => name = up,
+            None => return false,
+        }
+    }
+}
+
+/// The `fraction` quantile of `values` (sorted in place).
+fn quantile(values: &mut [f64], fraction: f64) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let index = ((values.len() as f64 - 1.0) * fraction).round() as usize;
+    values[index.min(values.len() - 1)]
+}
+
+/// The cloud point nearest `point` (the cloud is not empty).
+fn nearest_point(points: &[[f32; 3]], point: &Vector3<f64>) -> Vector3<f64> {
+    let mut best = (f64::INFINITY, *point);
+    for p in points {
+        let p = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        let d2 = (p - point).norm_squared();
+        if d2 < best.0 {
+            best = (d2, p);
+        }
+    }
+    best.1
+}
+
+/// Smallest distance of the 14 arm joints to their limits, rad.
+fn arm_joint_margin_rad(q26: &[f64; DOF]) -> f64 {
+    Side::BOTH
+        .iter()
+        .flat_map(|side| side.arm())
+        .map(|j| (q26[j] - JOINT_LIMITS[j].lower_rad).min(JOINT_LIMITS[j].upper_rad - q26[j]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn side_name(side: Side) -> &'static str {
+    side.prefix()
+}
+
+impl<'a> Ranker<'a> {
+    /// A ranking with `config` (checked) for `model`.
+    pub fn new(model: &'a RobotModel, config: RankConfig) -> Result<Self, InferenceError> {
+        config.validate()?;
+        Ok(Ranker {
+            model,
+            hands: Side::BOTH.map(|side| hand_corners(model, side)),
+            config,
+        })
+    }
+
+    /// Its configuration.
+    pub fn config(&self) -> &RankConfig {
+        &self.config
+    }
+
+    /// The table height it uses for `cloud`, m (None for an empty or non-finite cloud).
+    pub fn table_z_m(&self, cloud: &[[f32; 3]]) -> Option<f64> {
+        self.context(cloud).ok().map(|c| c.table_z_m)
+    }
+
+    fn context<'c>(&self, cloud: &'c [[f32; 3]]) -> Result<CloudContext<'c>, String> {
+        if cloud.is_empty() {
+            return Err("the cloud is empty: nothing to grasp".into());
+        }
+        if let Some(index) = cloud.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+            return Err(format!(
+                "cloud point {index} = {:?} m is not finite",
+                cloud[index]
+            ));
+        }
+        let mut centroid = Vector3::zeros();
+        for p in cloud {
+            centroid += Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        }
+        centroid /= cloud.len() as f64;
+        let table_z_m = match self.config.table_z_m {
+            Some(z) => z,
+            None => {
+                let mut heights: Vec<f64> = cloud.iter().map(|p| p[2] as f64).collect();
+                quantile(&mut heights, TABLE_QUANTILE)
+            }
+        };
+        Ok(CloudContext {
+            points: cloud,
+            centroid,
+            table_z_m,
+        })
+    }
+
+    /// Measure one finite, clipped candidate.
+    fn measure(&self, cloud: &CloudContext<'_>, sample: &Sample) -> RankTerms {
+        let q = &sample.joints_rad;
+        let mut terms = RankTerms {
+            palms_opposed_cos: 0.0,
+            facing_cos: [0.0; 2],
+            surface_distance_m: [0.0; 2],
+            surface_ahead_m: [0.0; 2],
+            palm_clearance_m: [0.0; 2],
+            hand_clearance_m: [0.0; 2],
+            pregrasp_solved: [false; 2],
+            pregrasp_residual_m: [f64::INFINITY; 2],
+            pregrasp_residual_rad: [f64::INFINITY; 2],
+            joint_margin_rad: arm_joint_margin_rad(q),
+            clipped: sample.clipped,
+        };
+        let mut normals = [Vector3::zeros(); 2];
+        let params = IkParams::pregrasp();
+        for side in Side::BOTH {
+            let s = side.index();
+            let arm = self.model.arm(side);
+            let q_arm = arm_q(side, q);
+            let palm = arm.palm_pose(&q_arm);
+            let position = palm.translation.vector;
+            let normal = palm.rotation * Vector3::z();
+            normals[s] = normal;
+            let to_centroid = cloud.centroid - position;
+            terms.facing_cos[s] = match to_centroid.try_normalize(1e-9) {
+                Some(direction) => normal.dot(&direction),
+                None => -1.0,
+            };
+            let nearest = nearest_point(cloud.points, &position);
+            terms.surface_distance_m[s] = (nearest - position).norm();
+            terms.surface_ahead_m[s] = (nearest - position).dot(&normal);
+            terms.palm_clearance_m[s] = position.z - cloud.table_z_m;
+            let pregrasp = arm.pregrasp_pose(&q_arm, self.config.pregrasp_backoff_m);
+            match arm.ik(&pregrasp, &q_arm, &params) {
+                Ok(solution) => {
+                    terms.pregrasp_solved[s] = true;
+                    terms.pregrasp_residual_m[s] = solution.position_error_m;
+                    terms.pregrasp_residual_rad[s] = solution.orientation_error_rad;
+                }
+                Err(IkError::Unreachable {
+                    position_error_m,
+                    orientation_error_rad,
+                    ..
+                }) => {
+                    terms.pregrasp_residual_m[s] = position_error_m;
+                    terms.pregrasp_residual_rad[s] = orientation_error_rad;
+                }
+                // A non-finite target or seed: the measured values stay infinite.
+                Err(_) => {}
+            }
+        }
+        terms.palms_opposed_cos = -normals[0].dot(&normals[1]);
+        let poses = self.model.all_link_poses(&RobotModel::joint_map_26(q));
+        for side in Side::BOTH {
+            let s = side.index();
+            let lowest = self.hands[s]
+                .iter()
+                .filter_map(|c| poses.get(&c.link).map(|pose| (pose * c.corner_in_link).z))
+                .fold(terms.palm_clearance_m[s] + cloud.table_z_m, f64::min);
+            terms.hand_clearance_m[s] = lowest - cloud.table_z_m;
+        }
+        terms
+    }
+
+    /// The first threshold `terms` fails, as a reason with its value and limit.
+    fn rejection(&self, terms: &RankTerms) -> Option<String> {
+        let c = &self.config;
+        let params = IkParams::pregrasp();
+        for side in Side::BOTH {
+            let s = side.index();
+            if !terms.pregrasp_solved[s] {
+                return Some(format!(
+                    "the {} pregrasp (palm backed off {:.3} m) is out of reach: IK residual \
+                     {:.4} m, {:.3} rad (tolerance {:.4} m, {:.3} rad)",
+                    side_name(side),
+                    c.pregrasp_backoff_m,
+                    terms.pregrasp_residual_m[s],
+                    terms.pregrasp_residual_rad[s],
+                    params.position_tolerance_m,
+                    params.orientation_tolerance_rad
+                ));
+            }
+        }
+        for side in Side::BOTH {
+            let s = side.index();
+            if terms.palm_clearance_m[s] < c.min_palm_clearance_m {
+                return Some(format!(
+                    "the {} palm is {:.3} m above the table, under the least {:.3} m",
+                    side_name(side),
+                    terms.palm_clearance_m[s],
+                    c.min_palm_clearance_m
+                ));
+            }
+            if terms.hand_clearance_m[s] < c.min_hand_clearance_m {
+                return Some(format!(
+                    "the {} hand reaches {:.3} m below the table top (least clearance {:.3} m)",
+                    side_name(side),
+                    -terms.hand_clearance_m[s],
+                    c.min_hand_clearance_m
+                ));
+            }
+        }
+        if terms.palms_opposed_cos < c.min_opposition_cos {
+            return Some(format!(
+                "the palms do not face each other: normals {:.0}° from opposed (at most {:.0}°)",
+                terms.palms_opposed_cos.clamp(-1.0, 1.0).acos().to_degrees(),
+                c.min_opposition_cos.acos().to_degrees()
+            ));
+        }
+        for side in Side::BOTH {
+            let s = side.index();
+            if terms.facing_cos[s] < c.min_facing_cos {
+                return Some(format!(
+                    "the {} palm faces {:.0}° away from the object's centroid (at most {:.0}°)",
+                    side_name(side),
+                    terms.facing_cos[s].clamp(-1.0, 1.0).acos().to_degrees(),
+                    c.min_facing_cos.acos().to_degrees()
+                ));
+            }
+            if terms.surface_ahead_m[s] < -c.max_penetration_m {
+                return Some(format!(
+                    "the {} palm is {:.3} m past the surface it faces, inside the object (at \
+                     most {:.3} m)",
+                    side_name(side),
+                    -terms.surface_ahead_m[s],
+                    c.max_penetration_m
+                ));
+            }
+            if terms.surface_distance_m[s] > c.max_surface_distance_m {
+                return Some(format!(
+                    "the {} palm is {:.3} m from the nearest cloud point (at most {:.3} m)",
+                    side_name(side),
+                    terms.surface_distance_m[s],
+                    c.max_surface_distance_m
+                ));
+            }
+        }
+        if terms.joint_margin_rad < c.min_joint_margin_rad {
+            return Some(format!(
+                "an arm joint is {:.3} rad from its limit (least {:.3} rad)",
+                terms.joint_margin_rad, c.min_joint_margin_rad
+            ));
+        }
+        None
+    }
+
+    /// The score of measured terms (higher is better).
+    fn score(&self, terms: &RankTerms) -> f64 {
+        let c = &self.config;
+        let facing = terms.facing_cos[0].min(terms.facing_cos[1]);
+        let surface = 0.5 * (terms.surface_distance_m[0] + terms.surface_distance_m[1]);
+        let clearance = terms.hand_clearance_m[0]
+            .min(terms.hand_clearance_m[1])
+            .clamp(0.0, c.clearance_cap_m);
+        terms.palms_opposed_cos + facing - c.surface_weight_per_m * surface
+            + c.margin_weight_per_rad * terms.joint_margin_rad.clamp(0.0, c.margin_cap_rad)
+            + c.clearance_weight_per_m * clearance
+    }
+
+    /// Rank `samples` for `cloud` (torso frame, m): accepted candidates best first, then the
+    /// rejected ones best first, then the non-finite ones.
+    pub fn rank(&self, cloud: &[[f32; 3]], samples: &[Sample]) -> Vec<RankedCandidate> {
+        let context = self.context(cloud);
+        let mut ranked: Vec<RankedCandidate> = samples
+            .iter()
+            .enumerate()
+            .map(|(index, sample)| {
+                if let Some(why) = &sample.invalid {
+                    return RankedCandidate {
+                        sample: index,
+                        score: f64::NEG_INFINITY,
+                        terms: None,
+                        rejection: Some(format!("the sample is invalid: {why}")),
+                    };
+                }
+                // A caller's unclipped or non-finite vector is refused as the executor would.
+                if let Err(error) = validate_goal(&sample.joints_rad) {
+                    return RankedCandidate {
+                        sample: index,
+                        score: f64::NEG_INFINITY,
+                        terms: None,
+                        rejection: Some(format!("the goal is invalid: {error}")),
+                    };
+                }
+                match &context {
+                    Ok(cloud) => {
+                        let terms = self.measure(cloud, sample);
+                        let score = self.score(&terms);
+                        RankedCandidate {
+                            sample: index,
+                            // A term that came out NaN must not rank a candidate first.
+                            score: if score.is_finite() {
+                                score
+                            } else {
+                                f64::NEG_INFINITY
+                            },
+                            rejection: self.rejection(&terms).or_else(|| {
+                                (!score.is_finite()).then(|| format!("its score is {score}"))
+                            }),
+                            terms: Some(terms),
+                        }
+                    }
+                    Err(why) => RankedCandidate {
+                        sample: index,
+                        score: f64::NEG_INFINITY,
+                        terms: None,
+                        rejection: Some(why.clone()),
+                    },
+                }
+            })
+            .collect();
+        // Accepted before rejected before unmeasurable; higher score first; ties keep order.
+        let class = |c: &RankedCandidate| match (c.accepted(), c.terms.is_some()) {
+            (true, _) => 0,
+            (false, true) => 1,
+            (false, false) => 2,
+        };
+        ranked.sort_by(|a, b| {
+            class(a)
+                .cmp(&class(b))
+                .then(b.score.total_cmp(&a.score))
+                .then(a.sample.cmp(&b.sample))
+        });
+        ranked
+    }
+}
+
+/// Rank `samples` for `cloud` with `config` (builds a [`Ranker`]; a process ranking many
+/// clouds keeps one).
+pub fn rank(
+    model: &RobotModel,
+    cloud: &[[f32; 3]],
+    samples: &[Sample],
+    config: &RankConfig,
+) -> Result<Vec<RankedCandidate>, InferenceError> {
+    Ok(Ranker::new(model, config.clone())?.rank(cloud, samples))
+}
+
+#[cfg(test)]
+#[path = "rank_tests.rs"]
+mod tests;

@@ -1,0 +1,258 @@
+//! The ranking on candidates built from geometry: the analytic grasp of a box (reachable,
+//! opposed, on the surface) against candidates the executor could not run or that would hit
+//! the table.
+
+use super::*;
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
+use nalgebra::Vector3;
+
+/// The 30 × 40 × 25 cm box of the model's grasp tests, standing on a table at z = 0.
+fn box_geometry(lowered_m: f64) -> ObjectGeometry {
+    ObjectGeometry::upright_box(
+        Vector3::new(0.45, 0.0, 0.125 - lowered_m),
+        [0.30, 0.40, 0.25],
+        0.0,
+    )
+    .expect("box")
+}
+
+/// Points on the box's top and four sides every 2 cm (what a full view would give).
+fn box_cloud() -> Vec<[f32; 3]> {
+    let (cx, hx, hy, h) = (0.45f32, 0.15f32, 0.20f32, 0.25f32);
+    let steps = |length: f32| (0..=(length / 0.02).round() as usize).map(move |i| i as f32 * 0.02);
+    let mut points = Vec::new();
+    for x in steps(2.0 * hx) {
+        for y in steps(2.0 * hy) {
+            points.push([cx - hx + x, -hy + y, h]);
+        }
+    }
+    for z in steps(h) {
+        for x in steps(2.0 * hx) {
+            points.push([cx - hx + x, -hy, z]);
+            points.push([cx - hx + x, hy, z]);
+        }
+        for y in steps(2.0 * hy) {
+            points.push([cx - hx, -hy + y, z]);
+            points.push([cx + hx, -hy + y, z]);
+        }
+    }
+    points
+}
+
+fn sample(joints_rad: [f64; DOF]) -> Sample {
+    Sample {
+        joints_rad,
+        clipped: 0,
+        invalid: None,
+    }
+}
+
+fn model() -> RobotModel {
+    RobotModel::own().expect("own model")
+}
+
+fn good_grasp(model: &RobotModel) -> [f64; DOF] {
+    analytic_grasp(model, &box_geometry(0.0), &GraspRules::default())
+        .expect("the box is graspable")
+        .joints_rad
+}
+
+/// The executor's own test arm whose pregrasp it cannot plan (rt/tests/outcomes.rs).
+const UNPLANNABLE_LEFT_ARM: [f64; 7] = [-0.97, 3.03, -2.64, 2.32, 0.46, -0.21, -1.22];
+
+/// The good grasp with the right palm turned to face the way the left one does (its back to
+/// the box), by IK at the same place.
+fn same_way_grasp(model: &RobotModel, good: &[f64; DOF]) -> [f64; DOF] {
+    let left = model.arm(Side::Left).palm_pose(&arm_q(Side::Left, good));
+    let right_arm = model.arm(Side::Right);
+    let right = right_arm.palm_pose(&arm_q(Side::Right, good));
+    let target = Isometry3::from_parts(right.translation, left.rotation);
+    let solution = right_arm
+        .ik(&target, &arm_q(Side::Right, good), &IkParams::default())
+        .expect("the right palm can turn its back to the box");
+    let mut q = *good;
+    q[Side::Right.arm()].copy_from_slice(&solution.q);
+    q
+}
+
+fn rejection_of(ranked: &[RankedCandidate], index: usize) -> String {
+    ranked
+        .iter()
+        .find(|c| c.sample == index)
+        .and_then(|c| c.rejection.clone())
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_reachable_opposed_grasp_ranks_above_unreachable_same_way_and_under_table_ones() {
+    let model = model();
+    let good = good_grasp(&model);
+    let mut unreachable = good;
+    unreachable[Side::Left.arm()].copy_from_slice(&UNPLANNABLE_LEFT_ARM);
+    let same_way = same_way_grasp(&model, &good);
+    // The same grasp of the same box 22 cm lower: palms 2 cm over the table, fingers under it.
+    let under_table = analytic_grasp(&model, &box_geometry(0.22), &GraspRules::default())
+        .expect("the lowered box is reachable")
+        .joints_rad;
+    // The good one last, so that it can only come first by its rank.
+    let samples = [unreachable, same_way, under_table, good].map(sample);
+    let ranked = rank(&model, &box_cloud(), &samples, &RankConfig::default()).expect("config");
+
+    assert_eq!(ranked.len(), 4);
+    assert_eq!(ranked[0].sample, 3, "{ranked:#?}");
+    assert!(ranked[0].accepted(), "{:?}", ranked[0].rejection);
+    let terms = ranked[0].terms.expect("measured");
+    assert!(terms.palms_opposed_cos > 0.99, "{terms:?}");
+    assert!(terms.facing_cos.iter().all(|&c| c > 0.9), "{terms:?}");
+    // The analytic grasp stops its palms 1 cm off the faces.
+    assert!(
+        terms.surface_distance_m.iter().all(|&d| d < 0.03),
+        "{terms:?}"
+    );
+    assert!(terms.hand_clearance_m.iter().all(|&h| h > 0.0), "{terms:?}");
+    assert_eq!(terms.pregrasp_solved, [true, true]);
+    for candidate in &ranked[1..] {
+        assert!(!candidate.accepted(), "{candidate:?}");
+        assert!(candidate.score.is_finite(), "{candidate:?}");
+    }
+    let why = rejection_of(&ranked, 0);
+    assert!(why.contains("left pregrasp") && why.contains(" m"), "{why}");
+    let why = rejection_of(&ranked, 1);
+    assert!(why.contains("do not face each other"), "{why}");
+    let why = rejection_of(&ranked, 2);
+    assert!(why.contains("above the table") || why.contains("below the table"), "{why}");
+}
+
+#[test]
+fn among_accepted_grasps_the_one_on_the_surface_scores_higher() {
+    let model = model();
+    let good = good_grasp(&model);
+    let off_rules = GraspRules {
+        clearance_m: 0.05,
+        ..GraspRules::default()
+    };
+    let off = analytic_grasp(&model, &box_geometry(0.0), &off_rules)
+        .expect("palms 5 cm off the faces are reachable")
+        .joints_rad;
+    let ranked = rank(
+        &model,
+        &box_cloud(),
+        &[sample(off), sample(good)],
+        &RankConfig::default(),
+    )
+    .expect("config");
+    assert!(ranked.iter().all(RankedCandidate::accepted), "{ranked:#?}");
+    assert_eq!(ranked[0].sample, 1, "{ranked:#?}");
+    let far = ranked[1].terms.expect("measured").surface_distance_m;
+    assert!(far.iter().all(|&d| d > 0.04), "{far:?}");
+    assert!(ranked[0].score > ranked[1].score);
+}
+
+#[test]
+fn a_palm_inside_the_object_is_rejected() {
+    let model = model();
+    // The grasp of a box half as wide and 10 cm lower, standing inside the seen one: its palms
+    // are 9 cm inside the seen box's faces.
+    let inner = ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.075), [0.30, 0.20, 0.15], 0.0)
+        .expect("box");
+    let inside = analytic_grasp(&model, &inner, &GraspRules::default())
+        .expect("the inner box is graspable")
+        .joints_rad;
+    let good = good_grasp(&model);
+    let ranked = rank(
+        &model,
+        &box_cloud(),
+        &[sample(inside), sample(good)],
+        &RankConfig::default(),
+    )
+    .expect("config");
+    assert_eq!(ranked[0].sample, 1);
+    assert!(ranked[0].terms.expect("measured").surface_ahead_m.iter().all(|&a| a > 0.0));
+    let why = rejection_of(&ranked, 0);
+    assert!(why.contains("past the surface") && why.contains("inside the object"), "{why}");
+}
+
+#[test]
+fn a_non_finite_or_unclipped_sample_is_rejected_with_its_reason_and_ranks_last() {
+    let model = model();
+    let good = good_grasp(&model);
+    let mut nan = good;
+    nan[4] = f64::NAN;
+    let invalid = Sample {
+        joints_rad: nan,
+        clipped: 0,
+        invalid: Some("sample of joint left_wrist_roll_joint = NaN is not finite".into()),
+    };
+    let mut beyond = good;
+    beyond[3] = 3.4;
+    let samples = [invalid, sample(beyond), sample(good)];
+    let ranked = rank(&model, &box_cloud(), &samples, &RankConfig::default()).expect("config");
+    assert_eq!(ranked[0].sample, 2);
+    assert!(ranked[0].accepted());
+    let last = ranked.iter().find(|c| c.sample == 0).expect("ranked");
+    assert!(last.terms.is_none());
+    assert_eq!(last.score, f64::NEG_INFINITY);
+    assert!(
+        last.rejection
+            .as_deref()
+            .is_some_and(|why| why.contains("invalid") && why.contains("not finite")),
+        "{last:?}"
+    );
+    let why = rejection_of(&ranked, 1);
+    assert!(why.contains("above its limit 3.180 rad"), "{why}");
+    // Neither of them ranks above a measured candidate.
+    assert!(ranked[1..].iter().all(|c| c.terms.is_none()));
+}
+
+#[test]
+fn the_table_is_the_clouds_lowest_points_unless_configured() {
+    let model = model();
+    let mut cloud = box_cloud();
+    let ranker = Ranker::new(&model, RankConfig::default()).expect("config");
+    let table = ranker.table_z_m(&cloud).expect("a table");
+    assert!(table.abs() < 0.005, "{table}");
+    // One stray point far below does not drag the table down.
+    cloud.push([0.45, 0.0, -0.5]);
+    let table = ranker.table_z_m(&cloud).expect("a table");
+    assert!(table.abs() < 0.005, "{table}");
+    let configured = Ranker::new(
+        &model,
+        RankConfig {
+            table_z_m: Some(0.3),
+            ..RankConfig::default()
+        },
+    )
+    .expect("config");
+    assert_eq!(configured.table_z_m(&cloud), Some(0.3));
+    // A table above the palms rejects the good grasp.
+    let ranked = configured.rank(&cloud, &[sample(good_grasp(&model))]);
+    assert!(ranked[0].rejection.as_deref().is_some_and(|w| w.contains("table")));
+}
+
+#[test]
+fn an_empty_or_non_finite_cloud_rejects_everything_and_a_bad_config_is_refused() {
+    let model = model();
+    let good = sample(good_grasp(&model));
+    let ranked = rank(&model, &[], std::slice::from_ref(&good), &RankConfig::default())
+        .expect("config");
+    assert!(ranked[0].rejection.as_deref().is_some_and(|w| w.contains("empty")));
+    let mut cloud = box_cloud();
+    cloud[7][1] = f32::NAN;
+    let ranked = rank(&model, &cloud, &[good], &RankConfig::default()).expect("config");
+    assert!(ranked[0]
+        .rejection
+        .as_deref()
+        .is_some_and(|w| w.contains("point 7") && w.contains("not finite")));
+    let bad = RankConfig {
+        min_facing_cos: f64::NAN,
+        ..RankConfig::default()
+    };
+    let error = Ranker::new(&model, bad).expect_err("NaN threshold");
+    assert!(error.to_string().contains("min_facing_cos"), "{error}");
+    let bad = RankConfig {
+        table_z_m: Some(f64::INFINITY),
+        ..RankConfig::default()
+    };
+    assert!(Ranker::new(&model, bad).is_err());
+}
+

@@ -1,0 +1,128 @@
+//! The `[inference]` table of the stack's TOML: how `bdg-inference` samples, ranks and gates.
+//! Command-line options override it.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+use shm_schema::MAX_GRASPS;
+
+use crate::error::InferenceError;
+use crate::model::Sampler;
+use crate::rank::RankConfig;
+
+/// How `bdg-inference` serves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServeConfig {
+    /// Checkpoint (`NAME.safetensors`, `NAME.json` beside it); absent: the shipped one
+    /// ([`super::shipped_model_path`]).
+    pub model: Option<PathBuf>,
+    /// `ddim-S` (deterministic, S steps) or `ddpm` (ancestral, every step).
+    pub sampler: String,
+    /// Candidates sampled per cloud, 1..=16 (a GraspSet holds 16).
+    pub candidates: usize,
+    /// Seed of the sampler's noise and the cloud's resampling (one generator per process).
+    pub seed: u64,
+    /// An executor status older than this is no executor: nothing is served, ms.
+    pub max_status_age_ms: f64,
+    /// Executor cycles to wait for its answer to a published set (a goal taken, a rejection
+    /// counted) before serving again regardless.
+    pub response_cycles: u64,
+    /// The ranking.
+    pub rank: RankConfig,
+}
+
+impl Default for ServeConfig {
+    fn default() -> Self {
+        ServeConfig {
+            model: None,
+            sampler: "ddim-20".into(),
+            candidates: MAX_GRASPS,
+            seed: 0,
+            max_status_age_ms: 500.0,
+            response_cycles: 50,
+            rank: RankConfig::default(),
+        }
+    }
+}
+
+impl ServeConfig {
+    /// The sampler, parsed.
+    pub fn sampler(&self) -> Result<Sampler, InferenceError> {
+        self.sampler.parse()
+    }
+
+    /// Every value usable.
+    pub fn validate(&self) -> Result<(), InferenceError> {
+        self.sampler()?;
+        if !(1..=MAX_GRASPS).contains(&self.candidates) {
+            return Err(InferenceError::Config(format!(
+                "candidates = {} is outside 1..={MAX_GRASPS} (a grasp set holds {MAX_GRASPS})",
+                self.candidates
+            )));
+        }
+        if !(self.max_status_age_ms.is_finite() && self.max_status_age_ms > 0.0) {
+            return Err(InferenceError::Config(format!(
+                "max_status_age_ms = {} ms must be finite and positive",
+                self.max_status_age_ms
+            )));
+        }
+        if self.response_cycles == 0 {
+            return Err(InferenceError::Config(
+                "response_cycles = 0: the executor needs at least one cycle to answer".into(),
+            ));
+        }
+        self.rank.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_valid_and_a_table_round_trips() {
+        let config = ServeConfig::default();
+        config.validate().expect("defaults");
+        assert_eq!(config.sampler().expect("sampler"), Sampler::Ddim(20));
+        let text = "sampler = \"ddpm\"\ncandidates = 4\n[rank]\nmin_facing_cos = 0.7\n";
+        let read: ServeConfig = toml::from_str(text).expect("parses");
+        assert_eq!(read.candidates, 4);
+        assert_eq!(read.rank.min_facing_cos, 0.7);
+        assert_eq!(read.sampler().expect("sampler"), Sampler::Ancestral);
+        let back: ServeConfig = toml::from_str(&toml::to_string(&read).expect("writes"))
+            .expect("reads back");
+        assert_eq!(back, read);
+    }
+
+    #[test]
+    fn bad_values_are_refused_naming_the_field() {
+        for (config, field) in [
+            (
+                ServeConfig {
+                    candidates: 17,
+                    ..ServeConfig::default()
+                },
+                "candidates",
+            ),
+            (
+                ServeConfig {
+                    sampler: "ddim-0".into(),
+                    ..ServeConfig::default()
+                },
+                "sampler",
+            ),
+            (
+                ServeConfig {
+                    max_status_age_ms: f64::NAN,
+                    ..ServeConfig::default()
+                },
+                "max_status_age_ms",
+            ),
+        ] {
+            let error = config.validate().expect_err(field);
+            assert!(error.to_string().contains(field), "{error}");
+        }
+        assert!(toml::from_str::<ServeConfig>("candidate = 3\n").is_err());
+    }
+}

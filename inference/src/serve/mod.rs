@@ -1,0 +1,33 @@
+//! The serving process, `bdg-inference`: object clouds in, ranked grasp sets out.
+//!
+//! It subscribes `ObjectCloud` and `ExecutorStatus`. When the executor is Idle (its status
+//! fresh) and a cloud newer than the last one served arrives, it answers with ONE `GraspSet`,
+//! built in place in shared memory: the candidates ranked best first ([`crate::rank`]),
+//! `cloud_seq` = the cloud's header seq, header source `INFERENCE`. Then it waits for the
+//! executor's answer to that set (it took a goal, or counted a rejection) before serving again,
+//! so a second set never reaches an executor that is already planning the first.
+//!
+//! What cannot give a grasp gives a set flagged invalid, with a [`GraspSetReason`], never an
+//! unclipped or non-finite pose: a model that failed to load, a cloud perception flagged, a
+//! cloud too small or with a non-finite point, non-finite samples, a ranking that rejected
+//! every candidate. The executor refuses such a set and stays Idle.
+//!
+//! - [`config`]: the `[inference]` table (sampler, candidates, seed, ranking, gating).
+//! - [`gate`]: when a cloud is a request to answer (pure; no I/O).
+//! - [`synthesis`]: one cloud → one answer → one `GraspSet` (pure but for the model).
+//! - [`process`]: the loop over the ports.
+//! - [`model_path`]: where the shipped checkpoint is.
+//!
+//! [`GraspSetReason`]: shm_schema::GraspSetReason
+
+pub mod config;
+pub mod gate;
+pub mod model_path;
+pub mod process;
+pub mod synthesis;
+
+pub use config::ServeConfig;
+pub use gate::{Gate, Waiting};
+pub use model_path::shipped_model_path;
+pub use process::{run, ServeStats};
+pub use synthesis::{Answer, Offered, Synthesiser};

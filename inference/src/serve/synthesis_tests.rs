@@ -1,0 +1,229 @@
+//! Synthesis on a random-weight network (no trained model needed): a tiny network whose joint
+//! normalisation is centred, 0.01 rad wide, on the analytic grasp of a box, so that its
+//! samples land next to a grasp the executor can run — and every way of not having a grasp.
+
+use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
+use bdg_model::RobotModel;
+use candle_core::{Device, Tensor};
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use shm_schema::{source, Side, Zeroable};
+
+use super::*;
+use crate::config::{DenoiserConfig, DiffusionConfig, EncoderConfig, ModelConfig, SetAbstraction};
+use crate::normalise::{Normalisation, MIN_JOINT_STD_RAD};
+use crate::rank::RankConfig;
+
+fn tiny_config() -> ModelConfig {
+    ModelConfig {
+        encoder: EncoderConfig {
+            points: 128,
+            levels: vec![SetAbstraction {
+                centres: 32,
+                neighbours: 8,
+                radius_m: 0.1,
+                mlp: vec![16],
+            }],
+            global_mlp: vec![32],
+        },
+        denoiser: DenoiserConfig {
+            hidden: 64,
+            layers: 3,
+            time_embedding: 16,
+        },
+        diffusion: DiffusionConfig {
+            steps: 50,
+            beta_start: 1e-4,
+            beta_end: 0.02,
+        },
+    }
+}
+
+fn box_geometry() -> ObjectGeometry {
+    ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.125), [0.30, 0.40, 0.25], 0.0)
+        .expect("box")
+}
+
+fn centred_model(robot: &RobotModel) -> GraspModel {
+    let goal = analytic_grasp(robot, &box_geometry(), &GraspRules::default())
+        .expect("graspable")
+        .joints_rad;
+    let normalisation = Normalisation {
+        cloud_centre_m: [0.45, 0.0, 0.125],
+        cloud_scale_m: 0.3,
+        joint_mean_rad: goal.to_vec(),
+        joint_std_rad: vec![MIN_JOINT_STD_RAD; DOF],
+    };
+    GraspModel::new(&tiny_config(), normalisation, 5, &Device::Cpu).expect("model")
+}
+
+/// The box's top and its two faces along the torso's y every 2 cm, as a cloud message.
+fn box_cloud(seq: u64) -> Box<ObjectCloud> {
+    let mut cloud = Box::new(ObjectCloud::zeroed());
+    cloud.header.seq = seq;
+    cloud.status = CloudStatus::Valid as u32;
+    let mut n = 0;
+    let mut push = |p: [f32; 3]| {
+        cloud.points_in_torso[n] = p;
+        n += 1;
+    };
+    for i in 0..=15 {
+        for j in 0..=20 {
+            let (x, y) = (0.30 + 0.02 * i as f32, -0.20 + 0.02 * j as f32);
+            push([x, y, 0.25]);
+            if j % 10 == 0 {
+                for k in 0..12 {
+                    push([x, y, 0.02 * k as f32]);
+                }
+            }
+        }
+    }
+    cloud.count = n as u32;
+    cloud
+}
+
+fn synthesiser<'a>(
+    robot: &'a RobotModel,
+    model: Result<GraspModel, String>,
+) -> Synthesiser<'a> {
+    let ranker = Ranker::new(robot, RankConfig::default()).expect("rank config");
+    Synthesiser::new(
+        model,
+        ranker,
+        Sampler::Ddim(5),
+        8,
+        ChaCha8Rng::seed_from_u64(3),
+    )
+}
+
+fn filled(answer: &Answer, cloud_seq: u64) -> Box<GraspSet> {
+    let mut set = Box::new(GraspSet::zeroed());
+    answer.fill(Header::now(7, source::INFERENCE), cloud_seq, &mut set);
+    set
+}
+
+#[test]
+fn a_valid_cloud_gives_ranked_candidates_inside_the_limits_flagged_by_the_ranking() {
+    let robot = RobotModel::own().expect("robot");
+    let mut synthesiser = synthesiser(&robot, Ok(centred_model(&robot)));
+    let answer = synthesiser.answer(&box_cloud(41));
+    assert_eq!(answer.flagged, None, "{answer:#?}");
+    assert_eq!(answer.sampled, 8);
+    assert!(answer.accepted() >= 1, "{answer:#?}");
+    let set = filled(&answer, 41);
+    assert_eq!(set.cloud_seq, 41);
+    assert_eq!(set.header.source, source::INFERENCE);
+    assert_eq!(set.header.seq, 7);
+    assert_eq!(set.invalid_reason, GraspSetReason::None as u32);
+    assert_eq!(set.count as usize, answer.offered.len());
+    // What the executor checks passes, and the set's best is the ranking's best.
+    let ranked = shm_schema::validate_grasp_set(&set).expect("executable");
+    assert_eq!(ranked.best_first()[0], 0);
+    for (candidate, offered) in set.candidates.iter().zip(&answer.offered) {
+        assert!(validate_goal(&candidate.joints_rad).is_ok());
+        assert_eq!(candidate.flags & grasp_flags::VALID != 0, offered.valid);
+        assert!(candidate.score.is_finite());
+    }
+    let scores: Vec<f64> = answer.offered.iter().map(|o| o.score).collect();
+    let accepted = answer.accepted();
+    assert!(scores[..accepted].windows(2).all(|w| w[0] >= w[1]), "{scores:?}");
+    // The samples are the network's: near, not equal to, the grasp it is centred on.
+    let centred = centred_model(&robot);
+    let mean = &centred.normalisation().joint_mean_rad;
+    let arm = Side::Left.arm();
+    let differs = answer.offered[0].joints_rad[arm.clone()]
+        .iter()
+        .zip(&mean[arm])
+        .any(|(a, b)| (a - b).abs() > 1e-6);
+    assert!(differs);
+}
+
+#[test]
+fn every_cloud_that_cannot_be_grasped_gives_a_flagged_set_with_nothing_to_run() {
+    let robot = RobotModel::own().expect("robot");
+    let mut synthesiser = synthesiser(&robot, Ok(centred_model(&robot)));
+    let mut flagged = box_cloud(1);
+    flagged.status = CloudStatus::NoObject as u32;
+    let mut small = box_cloud(2);
+    small.count = 40;
+    let mut empty = box_cloud(3);
+    empty.count = 0;
+    let mut nan = box_cloud(4);
+    nan.points_in_torso[17][2] = f32::NAN;
+    for (cloud, reason, words) in [
+        (&flagged, GraspSetReason::CloudFlagged, "NoObject"),
+        (&small, GraspSetReason::CloudTooSmall, "40 points"),
+        (&empty, GraspSetReason::CloudTooSmall, "0 points"),
+        (&nan, GraspSetReason::CloudNonFinite, "point 17"),
+    ] {
+        let answer = synthesiser.answer(cloud);
+        let (got, detail) = answer.flagged.clone().expect("flagged");
+        assert_eq!(got, reason, "{detail}");
+        assert!(detail.contains(words), "{detail}");
+        let set = filled(&answer, cloud.header.seq);
+        assert_eq!(set.count, 0);
+        assert_eq!(set.invalid_reason, reason as u32);
+        assert_eq!(set.cloud_seq, cloud.header.seq);
+        assert!(shm_schema::validate_grasp_set(&set).is_err());
+    }
+}
+
+#[test]
+fn no_model_and_a_network_that_outputs_nan_give_flagged_sets_and_no_pose() {
+    let robot = RobotModel::own().expect("robot");
+    let mut without = synthesiser(&robot, Err("checkpoint x.json: cannot read it".into()));
+    let answer = without.answer(&box_cloud(1));
+    let (reason, detail) = answer.flagged.clone().expect("flagged");
+    assert_eq!(reason, GraspSetReason::ModelUnavailable);
+    assert!(detail.contains("x.json"), "{detail}");
+
+    let model = centred_model(&robot);
+    for (_, var) in model.params().vars() {
+        let nan = Tensor::full(f32::NAN, var.shape(), &Device::Cpu).expect("tensor");
+        var.set(&nan).expect("set");
+    }
+    let mut broken = synthesiser(&robot, Ok(model));
+    let answer = broken.answer(&box_cloud(2));
+    let (reason, detail) = answer.flagged.clone().expect("flagged");
+    assert_eq!(reason, GraspSetReason::NonFiniteOutput, "{detail}");
+    assert!(answer.offered.is_empty());
+    let set = filled(&answer, 2);
+    assert_eq!(set.count, 0);
+    // Nothing was written into the candidate slots: all zero, never NaN.
+    assert!(set
+        .candidates
+        .iter()
+        .all(|c| c.joints_rad.iter().all(|v| *v == 0.0)));
+}
+
+#[test]
+fn a_set_whose_candidates_the_ranking_rejects_carries_them_unflagged_and_is_flagged() {
+    let robot = RobotModel::own().expect("robot");
+    // Centred on the executor's q1, arms raised out to the sides: nowhere near the box.
+    let mut raised = [0.0; DOF];
+    let start = GraspRules::default().approach_start_rad;
+    raised[Side::Left.arm()].copy_from_slice(&start);
+    raised[Side::Right.arm()].copy_from_slice(&start);
+    raised[Side::Right.arm()][1] = -start[1];
+    let rest = Normalisation {
+        cloud_centre_m: [0.45, 0.0, 0.125],
+        cloud_scale_m: 0.3,
+        joint_mean_rad: raised.to_vec(),
+        joint_std_rad: vec![MIN_JOINT_STD_RAD; DOF],
+    };
+    let model = GraspModel::new(&tiny_config(), rest, 5, &Device::Cpu).expect("model");
+    let mut synthesiser = synthesiser(&robot, Ok(model));
+    let answer = synthesiser.answer(&box_cloud(9));
+    let (reason, detail) = answer.flagged.clone().expect("flagged");
+    assert_eq!(reason, GraspSetReason::NoFeasibleCandidate, "{detail}");
+    assert_eq!(answer.offered.len(), 8);
+    let set = filled(&answer, 9);
+    assert_eq!(set.count, 8);
+    assert!(set.candidates[..8]
+        .iter()
+        .all(|c| c.flags & grasp_flags::VALID == 0 && validate_goal(&c.joints_rad).is_ok()));
+    assert!(matches!(
+        shm_schema::validate_grasp_set(&set),
+        Err(shm_schema::ValidationError::SetFlaggedInvalid { .. })
+    ));
+}
