@@ -1,6 +1,7 @@
 //! The launch configuration: one TOML for the whole stack. `[launch]` is the launcher's
-//! (core pinning of each process); `[rt]` and `[executor]` are handed to `bdg-rt` unchanged;
-//! `[perception]` to `bdg-perception`. The shipped `config/bdg.toml` is built into the binary,
+//! (core pinning of each process, and whether perception runs inside `bdg-inference`); `[rt]`
+//! and `[executor]` are handed to `bdg-rt` unchanged; `[perception]` to `bdg-perception`;
+//! `[inference]` to `bdg-inference`. The shipped `config/bdg.toml` is built into the binary,
 //! so `bdg` runs from any directory; the children get the effective configuration as files in
 //! the run's own directory, never a path relative to where `bdg` was started.
 //!
@@ -32,8 +33,15 @@ pub struct LaunchSection {
     pub camera_core: Option<usize>,
     /// Core the executor is pinned to.
     pub rt_core: Option<usize>,
-    /// Core the perception process is pinned to.
+    /// Core the perception process (or, in one process with inference, its thread) is
+    /// pinned to.
     pub perception_core: Option<usize>,
+    /// Core `bdg-inference` is pinned to.
+    pub inference_core: Option<usize>,
+    /// Perception runs inside `bdg-inference` (`--perception`, one process, each on its own
+    /// thread) instead of as `bdg-perception` beside it; the cloud is published on its service
+    /// either way.
+    pub inference_with_perception: bool,
     /// Core `bdg-record` is pinned to (absent: core 0), off bdg-rt's: compression there never
     /// competes with the real-time loop.
     pub record_core: Option<usize>,
@@ -54,6 +62,9 @@ pub struct StackConfig {
     pub executor: ExecutorConfig,
     /// Perception parameters, checked here and handed to bdg-perception.
     pub perception: bdg_perception::PerceptionConfig,
+    /// Synthesis parameters (sampler, candidates, seed, ranking), checked here and handed to
+    /// bdg-inference; the ranking's pregrasp back-off is always the executor's.
+    pub inference: bdg_inference::serve::ServeConfig,
 }
 
 impl StackConfig {
@@ -82,6 +93,10 @@ impl StackConfig {
             .perception
             .validate()
             .map_err(|error| anyhow!("config {name}: [perception] {error}"))?;
+        config
+            .inference
+            .validate()
+            .map_err(|error| anyhow!("config {name}: [inference] {error}"))?;
         config
             .check_priorities()
             .map_err(|error| anyhow!("config {name}: {error:#}"))?;
@@ -135,7 +150,27 @@ impl StackConfig {
         let perception = toml::Value::try_from(&self.perception)
             .context("cannot write the perception config")?;
         table.insert("perception".into(), perception);
+        table.insert("inference".into(), self.inference_value()?);
         toml::to_string(&table).context("cannot write the stack config")
+    }
+
+    /// `[inference]` as bdg-inference gets it: the ranking predicts the executor's planning,
+    /// so its pregrasp back-off is the executor's.
+    fn inference_value(&self) -> Result<toml::Value> {
+        let mut inference = self.inference.clone();
+        inference.rank.pregrasp_backoff_m = self.executor.pregrasp_backoff_m;
+        toml::Value::try_from(&inference).context("cannot write the inference config")
+    }
+
+    /// The TOML handed to bdg-inference: `[inference]`, and `[perception]` for the one-process
+    /// shape.
+    pub fn inference_toml(&self) -> Result<String> {
+        let mut table = toml::Table::new();
+        table.insert("inference".into(), self.inference_value()?);
+        let perception = toml::Value::try_from(&self.perception)
+            .context("cannot write the perception config")?;
+        table.insert("perception".into(), perception);
+        toml::to_string(&table).context("cannot write the bdg-inference config")
     }
 
     /// The TOML handed to bdg-perception: `[perception]`.
@@ -286,6 +321,33 @@ mod tests {
         let rt = bdg_rt::driver::RtFileConfig::from_toml_str(&text, "round trip")
             .expect("bdg-rt reads it too");
         assert_eq!(rt.executor, config.executor);
+    }
+
+    #[test]
+    fn inference_gets_its_table_with_the_executors_pregrasp_and_perception_beside_it() {
+        let text = "[launch]\ninference_with_perception = true\ninference_core = 0\n\
+                    [executor]\npregrasp_backoff_m = 0.06\n\
+                    [inference]\nsampler = \"ddim-8\"\ncandidates = 4\n\
+                    [inference.rank]\npregrasp_backoff_m = 0.2\n";
+        let config = StackConfig::parse_named(text, "t.toml").expect("valid");
+        assert!(config.launch.inference_with_perception);
+        assert_eq!(config.launch.inference_core, Some(0));
+        let handed: toml::Table = toml::from_str(&config.inference_toml().expect("writes"))
+            .expect("reads back");
+        let inference: bdg_inference::serve::ServeConfig = handed["inference"]
+            .clone()
+            .try_into()
+            .expect("an [inference] table");
+        assert_eq!(inference.sampler, "ddim-8");
+        assert_eq!(inference.candidates, 4);
+        assert_eq!(inference.rank.pregrasp_backoff_m, 0.06);
+        assert!(handed.contains_key("perception"));
+        // The shipped configuration runs them as two processes.
+        let (shipped, _) = StackConfig::load(None).expect("shipped");
+        assert!(!shipped.launch.inference_with_perception);
+        let error = StackConfig::parse_named("[inference]\ncandidates = 40\n", "t.toml")
+            .expect_err("too many");
+        assert!(format!("{error:#}").contains("[inference] configuration: candidates = 40"));
     }
 
     #[test]

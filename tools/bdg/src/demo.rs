@@ -1,6 +1,10 @@
-//! `bdg demo`: one grasp trial across real processes.
+//! `bdg demo`: one grasp trial across real processes. By default the learned pipeline grasps
+//! from the camera: `bdg-sim`, `bdg-perception`, `bdg-inference` (or the two in one process,
+//! `[launch] inference_with_perception`) and `bdg-rt`; bdg-inference publishes the GraspSet
+//! and the launcher only judges. `--scripted`: the launcher sends the analytic grasp of the
+//! simulator's object instead, and perception only reports what it sees.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -11,8 +15,8 @@ use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
 use shm_schema::ports::{open_node, Publisher, Subscriber};
 use shm_schema::{
-    source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud, ObjectTruth,
-    ServiceNames, Zeroable,
+    grasp_flags, source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud,
+    ObjectTruth, ServiceNames, Zeroable,
 };
 
 use crate::config::{check_scene, StackConfig};
@@ -40,14 +44,86 @@ fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
     Ok(())
 }
 
+/// The checkpoint the learned pipeline will run, checked now (its JSON read and validated)
+/// so that a missing or bad model stops the demo before any process starts.
+fn checked_model(args: &DemoArgs, config: &StackConfig) -> Result<PathBuf> {
+    let path = args
+        .model
+        .clone()
+        .or_else(|| config.inference.model.clone())
+        .unwrap_or_else(bdg_inference::serve::shipped_model_path);
+    bdg_inference::checkpoint::load_meta(&path).with_context(|| {
+        format!(
+            "model {}: the learned pipeline needs a checkpoint (give one with --model \
+             FILE.safetensors, or run `bdg demo --scripted`)",
+            path.display()
+        )
+    })?;
+    Ok(path)
+}
+
+/// The processes of the grasp pipeline besides bdg-sim and bdg-rt, with their arguments:
+/// bdg-perception alone (scripted, unless --no-perception), or bdg-perception and
+/// bdg-inference, or bdg-inference with perception inside (`[launch]
+/// inference_with_perception`). `configs`: the perception and the inference TOML.
+fn pipeline(
+    args: &DemoArgs,
+    config: &StackConfig,
+    model: Option<&Path>,
+    prefix: &str,
+    configs: [&Path; 2],
+) -> Vec<(&'static str, Vec<String>)> {
+    let [perception_config, inference_config] = configs;
+    let launch = &config.launch;
+    let mut perception_args = vec![
+        "--prefix".to_string(),
+        prefix.to_string(),
+        "--config".to_string(),
+        perception_config.display().to_string(),
+    ];
+    if let Some(core) = launch.perception_core {
+        perception_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    let Some(model) = model else {
+        return if args.no_perception {
+            Vec::new()
+        } else {
+            vec![("bdg-perception", perception_args)]
+        };
+    };
+    let mut inference_args = vec![
+        "--prefix".to_string(),
+        prefix.to_string(),
+        "--config".to_string(),
+        inference_config.display().to_string(),
+        "--model".to_string(),
+        model.display().to_string(),
+    ];
+    if let Some(sampler) = &args.sampler {
+        inference_args.extend(["--sampler".to_string(), sampler.clone()]);
+    }
+    if let Some(core) = launch.inference_core {
+        inference_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    if let Some(urdf) = &args.urdf {
+        inference_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
+    }
+    if launch.inference_with_perception {
+        inference_args.push("--perception".to_string());
+        if let Some(core) = launch.perception_core {
+            inference_args.extend(["--perception-core".to_string(), core.to_string()]);
+        }
+        vec![("bdg-inference", inference_args)]
+    } else {
+        vec![
+            ("bdg-perception", perception_args),
+            ("bdg-inference", inference_args),
+        ]
+    }
+}
+
 /// One trial. Exit code 0 on success, 1 on failure, 2 when the stack itself broke.
 pub fn run(args: &DemoArgs) -> Result<ExitCode> {
-    if !args.scripted {
-        bail!(
-            "only the scripted grasp source exists so far: run `bdg demo --scripted` \
-             (the learned perception + DDPM pipeline is not built yet)"
-        );
-    }
     // Every input is checked before any process starts: a bad one is one line, exit 2.
     let (mut config, config_name) = StackConfig::load(args.config.as_deref())?;
     apply_disabled(&mut config, &args.disable)?;
@@ -55,6 +131,22 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     if let Some(scene) = &args.scene {
         check_scene(scene)?;
     }
+    let model_path = if args.scripted {
+        if args.model.is_some() || args.sampler.is_some() {
+            bail!("--model and --sampler choose the learned pipeline's model: drop --scripted");
+        }
+        None
+    } else {
+        if args.no_perception {
+            bail!("--no-perception needs --scripted: the learned pipeline grasps from the camera");
+        }
+        if let Some(sampler) = &args.sampler {
+            sampler
+                .parse::<bdg_inference::Sampler>()
+                .context("bad --sampler")?;
+        }
+        Some(checked_model(args, &config)?)
+    };
     let pid = std::process::id();
     let prefix = args
         .prefix
@@ -72,6 +164,10 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     let perception_config: PathBuf = run_dir.join("perception.toml");
     std::fs::write(&perception_config, config.perception_toml()?)
         .with_context(|| format!("cannot write {}", perception_config.display()))?;
+    // bdg-inference: [inference], and [perception] for the one-process shape.
+    let inference_config: PathBuf = run_dir.join("inference.toml");
+    std::fs::write(&inference_config, config.inference_toml()?)
+        .with_context(|| format!("cannot write {}", inference_config.display()))?;
 
     let interrupted = Arc::new(AtomicBool::new(false));
     {
@@ -86,6 +182,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     let status_sub = Subscriber::<ExecutorStatus>::for_topic(&node, &names)?;
     let truth_sub = Subscriber::<ObjectTruth>::for_topic(&node, &names)?;
     let grasp_pub = Publisher::<GraspSet>::for_topic(&node, &names)?;
+    let grasp_sub = Subscriber::<GraspSet>::for_topic(&node, &names)?;
     let cloud_sub = Subscriber::<ObjectCloud>::for_topic(&node, &names)?;
 
     // The recorder first: its subscribers exist before anything of the stack publishes.
@@ -142,25 +239,33 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         "real time"
     };
     println!("bdg demo: configuration: {config_name}");
-    let processes = if args.no_perception {
-        "bdg-sim and bdg-rt"
-    } else {
-        "bdg-sim, bdg-rt and bdg-perception"
-    };
-    println!("bdg demo: starting {processes} ({mode}, services under '{prefix}')");
+    let pipeline = pipeline(
+        args,
+        &config,
+        model_path.as_deref(),
+        &prefix,
+        [&perception_config, &inference_config],
+    );
+    let mut processes = vec!["bdg-sim", "bdg-rt"];
+    processes.extend(pipeline.iter().map(|(name, _)| *name));
+    let last = processes.pop().unwrap_or("bdg-rt");
+    println!(
+        "bdg demo: starting {} and {last} ({mode}, services under '{prefix}')",
+        processes.join(", ")
+    );
+    if config.launch.inference_with_perception && model_path.is_some() {
+        println!("bdg demo: perception runs inside bdg-inference ([launch] inference_with_perception)");
+    }
+    if let Some(path) = &model_path {
+        println!(
+            "bdg demo: the grasp comes from bdg-inference, model {}",
+            path.display()
+        );
+    }
     supervisor.spawn("bdg-sim", &sim_args)?;
     supervisor.spawn("bdg-rt", &rt_args)?;
-    if !args.no_perception {
-        let mut perception_args = vec![
-            "--prefix".to_string(),
-            prefix.clone(),
-            "--config".to_string(),
-            perception_config.display().to_string(),
-        ];
-        if let Some(core) = config.launch.perception_core {
-            perception_args.extend(["--core".to_string(), core.to_string()]);
-        }
-        supervisor.spawn("bdg-perception", &perception_args)?;
+    for (binary, binary_args) in &pipeline {
+        supervisor.spawn(binary, binary_args)?;
     }
 
     let model = match &args.urdf {
@@ -172,16 +277,17 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         truth: truth_sub,
         cloud: cloud_sub,
         grasp: grasp_pub,
+        grasp_sets: grasp_sub,
     };
-    let grasp_rules = config.executor.grasp_rules();
-    let outcome = supervise(
-        &mut supervisor,
-        &ports,
-        &model,
-        &grasp_rules,
-        args,
-        &interrupted,
-    );
+    let goals = if args.scripted {
+        GoalSource::Scripted {
+            model,
+            rules: config.executor.grasp_rules(),
+        }
+    } else {
+        GoalSource::Learned
+    };
+    let outcome = supervise(&mut supervisor, &ports, &goals, args, &interrupted);
     supervisor.shutdown(Duration::from_secs(3));
     // After the stack: the recording holds everything it published.
     let recorded = recorder.map(RecorderChild::stop);
@@ -196,13 +302,43 @@ struct LauncherPorts {
     truth: Subscriber<ObjectTruth>,
     cloud: Subscriber<ObjectCloud>,
     grasp: Publisher<GraspSet>,
+    grasp_sets: Subscriber<GraspSet>,
+}
+
+/// Where the trial's goal comes from.
+enum GoalSource {
+    /// The launcher's analytic grasp of the object the simulator reports.
+    Scripted {
+        /// The robot model bdg-rt plans with.
+        model: RobotModel,
+        /// The executor's grasp rules.
+        rules: GraspRules,
+    },
+    /// bdg-inference's first grasp set.
+    Learned,
+}
+
+/// One line about a grasp set from bdg-inference.
+fn describe_set(set: &GraspSet) -> String {
+    let count = (set.count as usize).min(set.candidates.len());
+    let candidates = &set.candidates[..count];
+    let valid = candidates
+        .iter()
+        .filter(|c| c.flags & grasp_flags::VALID != 0)
+        .count();
+    let best = candidates
+        .first()
+        .map_or("-".to_string(), |c| format!("{:.3}", c.score));
+    format!(
+        "grasp set {} for cloud {}: {count} candidates, {valid} flagged valid, best score {best}",
+        set.header.seq, set.cloud_seq
+    )
 }
 
 fn supervise(
     supervisor: &mut Supervisor,
     ports: &LauncherPorts,
-    model: &RobotModel,
-    grasp_rules: &GraspRules,
+    goals: &GoalSource,
     args: &DemoArgs,
     interrupted: &AtomicBool,
 ) -> Result<ExitCode> {
@@ -230,8 +366,12 @@ fn supervise(
         }
         if started.elapsed() > wall_timeout {
             let verdict = judge.verdict();
+            let waiting = match (goals, goal_sent_at) {
+                (GoalSource::Learned, None) => "; no grasp set came from bdg-inference",
+                _ => "",
+            };
             println!(
-                "bdg demo: FAILURE — no result within {:.0} s of wall time (executor {}, lifted {:.3} m)",
+                "bdg demo: FAILURE — no result within {:.0} s of wall time (executor {}, lifted {:.3} m){waiting}",
                 wall_timeout.as_secs_f64(),
                 ExecutorState::from_u32(status.state).map_or("?", ExecutorState::name),
                 verdict.max_lift_m
@@ -262,31 +402,62 @@ fn supervise(
                 last_state.name(),
                 state.name()
             );
+            if matches!(goals, GoalSource::Learned) && last_state == ExecutorState::Idle {
+                println!(
+                    "bdg demo: the executor runs candidate {} of grasp set {} ({} refused)",
+                    status.goal_candidate, status.goal_seq, status.candidates_refused
+                );
+            }
             last_state = state;
         }
 
         if goal_sent_at.is_none() {
-            if have_status && have_truth && status.cycle > 0 && state == ExecutorState::Idle {
-                let target = ObjectGeometry::from_object_truth(&truth)
-                    .context("the simulator reports no object to grasp")?;
-                let goal = analytic_grasp(model, &target, grasp_rules)
-                    .context("no analytic grasp")?
-                    .joints_rad;
-                let set = GraspSet::one_candidate(&goal, Header::now(1, source::LAUNCHER));
-                grasp_pub.publish(&set)?;
-                judge.start(&truth);
-                goal_sent_at = Some(Instant::now());
-                let c = target.centroid_in_torso;
-                println!(
-                    "bdg demo: goal sent: {} object at ({:.3}, {:.3}, {:.3}) m, yaw {:.1}°, half extents {:.3} × {:.3} m",
-                    target.profile.name(),
-                    c.x,
-                    c.y,
-                    c.z,
-                    target.yaw_rad.to_degrees(),
-                    target.half_extent_m[0],
-                    target.half_extent_m[1]
-                );
+            let ready = have_status && have_truth && status.cycle > 0;
+            match goals {
+                GoalSource::Scripted { model, rules } => {
+                    if ready && state == ExecutorState::Idle {
+                        let target = ObjectGeometry::from_object_truth(&truth)
+                            .context("the simulator reports no object to grasp")?;
+                        let goal = analytic_grasp(model, &target, rules)
+                            .context("no analytic grasp")?
+                            .joints_rad;
+                        let set = GraspSet::one_candidate(&goal, Header::now(1, source::LAUNCHER));
+                        grasp_pub.publish(&set)?;
+                        judge.start(&truth);
+                        goal_sent_at = Some(Instant::now());
+                        let c = target.centroid_in_torso;
+                        println!(
+                            "bdg demo: goal sent: {} object at ({:.3}, {:.3}, {:.3}) m, yaw {:.1}°, half extents {:.3} × {:.3} m",
+                            target.profile.name(),
+                            c.x,
+                            c.y,
+                            c.z,
+                            target.yaw_rad.to_degrees(),
+                            target.half_extent_m[0],
+                            target.half_extent_m[1]
+                        );
+                    }
+                }
+                // The first set bdg-inference publishes is the trial's goal (it waits for the
+                // executor in Idle itself); read only once the judge can start from the truth.
+                GoalSource::Learned if ready => {
+                    if let Some(set) = ports.grasp_sets.latest()? {
+                        if set.header.source == source::INFERENCE {
+                            if let Some(reason) = set.flagged() {
+                                println!(
+                                    "bdg demo: FAILURE — bdg-inference has no grasp: {}: {}",
+                                    describe_set(&set),
+                                    reason.describe()
+                                );
+                                return Ok(ExitCode::from(1));
+                            }
+                            judge.start(&truth);
+                            goal_sent_at = Some(Instant::now());
+                            println!("bdg demo: goal from bdg-inference: {}", describe_set(&set));
+                        }
+                    }
+                }
+                GoalSource::Learned => {}
             }
         } else {
             if status.rejected_goals > 0 {

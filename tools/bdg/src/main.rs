@@ -1,7 +1,8 @@
-//! `bdg`: the stack's command line. `bdg demo --scripted` starts the simulator and the
-//! real-time executor as separate, pinned processes over iceoryx2, gives the executor an
-//! analytic bimanual grasp of the object on the table, and judges the lift from the
-//! simulator's ground truth.
+//! `bdg`: the stack's command line. `bdg demo` starts the simulator, perception, inference and
+//! the real-time executor as separate, pinned processes over iceoryx2; the executor grasps
+//! what bdg-inference synthesises from the camera's cloud (`--scripted`: the launcher's
+//! analytic bimanual grasp of the object on the table instead), and the lift is judged from
+//! the simulator's ground truth.
 
 mod bench;
 mod config;
@@ -63,9 +64,18 @@ enum Commands {
 /// Options of `bdg demo`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct DemoArgs {
-    /// Use the analytic grasp (palms flat on two opposite faces, `bdg_model::grasp`) as the goal.
+    /// Use the analytic grasp (palms flat on two opposite faces, `bdg_model::grasp`) as the goal,
+    /// sent by the launcher from the simulator's object; default: the learned pipeline
+    /// (bdg-perception and bdg-inference grasp from the camera).
     #[arg(long)]
     pub scripted: bool,
+    /// The learned pipeline's checkpoint (NAME.safetensors, NAME.json beside it); default:
+    /// `[inference] model`, else inference/models/cpu.safetensors of this checkout.
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub model: Option<PathBuf>,
+    /// The learned pipeline's sampler: ddim-S or ddpm (default: `[inference] sampler`).
+    #[arg(long, value_name = "S")]
+    pub sampler: Option<String>,
     /// Stack configuration (launch, rt, executor and perception sections); default: the
     /// repository's config/bdg.toml as shipped, built into bdg (no working directory needed).
     #[arg(long)]
@@ -87,8 +97,8 @@ pub struct DemoArgs {
     /// Give up after this much wall-clock time, s.
     #[arg(long, default_value_t = 120.0)]
     pub wall_timeout_s: f64,
-    /// Do not start bdg-perception (debugging; by default it runs and the demo reports the
-    /// object cloud it sees, though the scripted grasp does not use it).
+    /// With --scripted: do not start bdg-perception (by default it runs and the demo reports
+    /// the object cloud it sees, though the scripted grasp does not use it).
     #[arg(long)]
     pub no_perception: bool,
     /// Vendor URDF for bdg-rt instead of the project's own model.
