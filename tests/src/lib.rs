@@ -1,8 +1,9 @@
 //! Helpers for the workspace integration tests: locating the stack's binaries (built by
 //! `cargo build --release --workspace`, which the README's test command runs first) and running
 //! them with a deadline; [`stack::Stack`], the real processes of one stack driven from a test
-//! (goals, re-arm, simulator faults, kill and restart); [`reliability`], the rows of the README's
-//! reliability table the fault tests write.
+//! (goals, re-arm, simulator faults, kill and restart); [`inference::InferencePeer`], a real
+//! `bdg-inference` with the test standing in for perception and the executor; [`reliability`],
+//! the rows of the README's reliability table the fault tests write.
 
 use std::io::Read;
 use std::os::unix::process::CommandExt;
@@ -11,6 +12,7 @@ use std::process::{Child, Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+pub mod inference;
 pub mod reliability;
 pub mod stack;
 
