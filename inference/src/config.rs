@@ -197,7 +197,7 @@ impl ModelConfig {
         if denoiser.layers < 2 || denoiser.hidden == 0 {
             return bad("the denoiser needs ≥ 2 layers and a hidden width".into());
         }
-        if denoiser.time_embedding < 2 || denoiser.time_embedding % 2 != 0 {
+        if denoiser.time_embedding < 2 || !denoiser.time_embedding.is_multiple_of(2) {
             return bad("the time embedding width must be even and ≥ 2".into());
         }
         crate::schedule::NoiseSchedule::linear(

@@ -13,12 +13,15 @@ pub mod index;
 pub mod layers;
 pub mod model;
 pub mod normalise;
+pub mod rank;
 pub mod schedule;
+pub mod serve;
 pub mod train;
 
 pub use clip::clip_to_joint_limits;
 pub use config::{ModelConfig, Preset, TrainConfig};
 pub use error::InferenceError;
 pub use model::{GraspModel, PreparedCloud, Sample, Sampler};
+pub use rank::{rank, RankConfig, RankTerms, RankedCandidate, Ranker};
 pub use schedule::{NoiseSchedule, ScheduleError};
 pub use train::{Trainer, TrainingSet};

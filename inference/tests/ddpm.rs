@@ -109,7 +109,7 @@ fn a_trained_ddpm_reproduces_each_conditions_mean_and_spread() {
             let samples = model
                 .sample_conditioned(&condition(&model, c, 1), 400, sampler, &mut rng)
                 .expect("sample");
-            for parity in 0..2 {
+            for (parity, &want_mean) in MEAN[c].iter().enumerate() {
                 let values: Vec<f32> = samples
                     .chunks(DOF)
                     .flat_map(|row| row.iter().skip(parity).step_by(2).copied())
@@ -118,25 +118,19 @@ fn a_trained_ddpm_reproduces_each_conditions_mean_and_spread() {
                 let mean = values.iter().sum::<f32>() / n;
                 let spread = (values.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / n).sqrt();
                 println!(
-                    "{sampler} condition {c} joints {parity}: mean {mean:.3} (want {}), \
+                    "{sampler} condition {c} joints {parity}: mean {mean:.3} (want {want_mean}), \
                      spread {spread:.3} (want {})",
-                    MEAN[c][parity], SPREAD[c]
+                    SPREAD[c]
                 );
                 let ratio = spread / SPREAD[c];
                 if sampler == Sampler::Ancestral {
-                    assert!(
-                        (mean - MEAN[c][parity]).abs() < 0.12,
-                        "{sampler} mean {mean}"
-                    );
+                    assert!((mean - want_mean).abs() < 0.12, "{sampler} mean {mean}");
                     assert!((0.7..1.35).contains(&ratio), "{sampler} spread {spread}");
                 } else {
                     // DDIM follows the deterministic flow: the mean must be right (its start
                     // is corrected for ᾱ_T ≈ 0.13), its spread widens with the denoiser's
                     // error at low noise, so only a gross error fails it.
-                    assert!(
-                        (mean - MEAN[c][parity]).abs() < 0.15,
-                        "{sampler} mean {mean}"
-                    );
+                    assert!((mean - want_mean).abs() < 0.15, "{sampler} mean {mean}");
                     assert!((0.5..2.0).contains(&ratio), "{sampler} spread {spread}");
                 }
             }

@@ -1,14 +1,16 @@
 //! The executor says what became of a grasp: Done only with the object carried (the load check
 //! after the lift and through the hold, from the robot's own sensing), Failed with a reason
 //! otherwise; a goal that arrives while busy is refused and counted; of a grasp set the best
-//! plannable candidate runs and the others' refusals are reported.
+//! plannable candidate runs and the others' refusals are reported; a set its producer flagged
+//! invalid is refused whatever its candidates say, and nothing moves.
 
 mod common;
 
 use bdg_rt::executor::ExecutorConfig;
 use common::{goal, grasp_set, rearm, FakeObject, Rig};
 use shm_schema::{
-    grasp_flags, ExecutorState, GraspCandidate, GraspSet, Header, ReasonCode, Side, Zeroable,
+    grasp_flags, ExecutorState, GraspCandidate, GraspSet, GraspSetReason, Header, ReasonCode, Side,
+    Zeroable,
 };
 
 const MAX_CYCLES: usize = 3000;
@@ -227,5 +229,39 @@ fn a_set_whose_every_candidate_is_unplannable_is_rejected_with_the_best_ones_rea
     assert_eq!(status.goal_seq, 0);
     // Idle again: the next set is taken.
     rig.cycle(Some(&grasp_set(&goal(), 11)), None);
+    assert_eq!(rig.executor.state(), ExecutorState::Approach);
+}
+
+#[test]
+fn a_set_its_producer_flagged_invalid_is_refused_and_nothing_moves() {
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
+    let rest = rig.cycle(None, None).position_rad;
+    // A runnable candidate, flagged VALID, in a set inference flagged as a whole (its ranking
+    // rejected everything): the set's flag wins.
+    let mut flagged = grasp_set(&goal(), 3);
+    flagged.invalid_reason = GraspSetReason::NoFeasibleCandidate as u32;
+    assert_eq!(rig.cycle(Some(&flagged), None).state, ExecutorState::Idle);
+    // A flagged set with nothing to show (a cloud perception flagged).
+    let mut empty = GraspSet::zeroed();
+    empty.header.seq = 4;
+    empty.invalid_reason = GraspSetReason::CloudFlagged as u32;
+    assert_eq!(rig.cycle(Some(&empty), None).state, ExecutorState::Idle);
+    for _ in 0..20 {
+        let out = rig.cycle(None, None);
+        assert_eq!(out.state, ExecutorState::Idle);
+        assert_eq!(out.position_rad, rest, "the arms moved");
+    }
+    let status = rig.status();
+    assert_eq!(status.rejected_goals, 2);
+    assert_eq!(status.goal_seq, 0);
+    let reason = status.last_rejection;
+    assert_eq!(reason.code(), ReasonCode::GraspSetFlaggedInvalid);
+    assert_eq!(reason.value, GraspSetReason::CloudFlagged as u32 as f64);
+    assert!(
+        reason.to_string().contains("flagged by perception"),
+        "{reason}"
+    );
+    // The next usable set is taken.
+    rig.cycle(Some(&grasp_set(&goal(), 5)), None);
     assert_eq!(rig.executor.state(), ExecutorState::Approach);
 }

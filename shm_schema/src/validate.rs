@@ -548,14 +548,20 @@ mod tests {
                 reason: GraspSetReason::NoFeasibleCandidate as u32
             }
         );
-        assert!(error.to_string().contains("rejected every candidate"), "{error}");
+        assert!(
+            error.to_string().contains("rejected every candidate"),
+            "{error}"
+        );
         // An invalid set may have nothing to show: flagged wins over the count.
         set.count = 0;
         set.invalid_reason = GraspSetReason::CloudFlagged as u32;
         let reason = validate_grasp_set(&set).expect_err("flagged").to_reason(4);
         assert_eq!(reason.code(), ReasonCode::GraspSetFlaggedInvalid);
         assert_eq!(reason.value, 2.0);
-        assert!(reason.to_string().contains("flagged by perception"), "{reason}");
+        assert!(
+            reason.to_string().contains("flagged by perception"),
+            "{reason}"
+        );
     }
 
     #[test]

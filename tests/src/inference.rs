@@ -26,8 +26,8 @@ use bdg_sim::{SceneConfig, SimWorld};
 use iceoryx2::node::Node;
 use shm_schema::ports::{open_node, Ipc, Publisher, Subscriber};
 use shm_schema::{
-    source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud,
-    ObjectTruth, RgbdFrame, ServiceNames, Zeroable, DOF,
+    source, CloudStatus, ExecutorState, ExecutorStatus, GraspSet, Header, ObjectCloud, ObjectTruth,
+    RgbdFrame, ServiceNames, Zeroable, DOF,
 };
 
 use crate::binary;
@@ -220,7 +220,9 @@ impl InferencePeer {
         {
             self.status.cycle += 1;
             self.status.header = Header::now(self.status.cycle, source::EXECUTOR);
-            self.status_pub.publish(&self.status).expect("publish status");
+            self.status_pub
+                .publish(&self.status)
+                .expect("publish status");
             self.last_status_at = Some(Instant::now());
         }
         let mut new_sets = Vec::new();
@@ -236,7 +238,10 @@ impl InferencePeer {
         if let Some(child) = self.child.as_mut() {
             if let Ok(Some(exit)) = child.try_wait() {
                 self.child = None;
-                panic!("bdg-inference exited on its own ({exit}):\n{}", self.log_text());
+                panic!(
+                    "bdg-inference exited on its own ({exit}):\n{}",
+                    self.log_text()
+                );
             }
         }
     }
@@ -296,13 +301,17 @@ impl InferencePeer {
         self.frame_seq
     }
 
-    /// Pump until a grasp set for the cloud `cloud_seq` has arrived; returns it.
+    /// Pump until a grasp set for the cloud `cloud_seq` has arrived, and then until the
+    /// refusal has gone out with the next statuses (bdg-inference serves the next cloud only
+    /// once the executor answered); returns the set.
     pub fn wait_set_for(&mut self, cloud_seq: u64, timeout: Duration) -> ReceivedSet {
         let deadline = Instant::now() + timeout;
         loop {
             self.pump();
             if let Some(set) = self.sets.iter().find(|s| s.cloud_seq == cloud_seq) {
-                return set.clone();
+                let set = set.clone();
+                self.pump_for(Duration::from_millis(100));
+                return set;
             }
             assert!(
                 Instant::now() < deadline,

@@ -98,7 +98,11 @@ fn load_config(path: Option<&PathBuf>) -> Result<FileConfig> {
 
 /// Pin the calling thread, warning (not failing) when it cannot be.
 fn pin(core: Option<usize>, what: &str) {
-    let report = RtSetup { core, ..RtSetup::NONE }.apply();
+    let report = RtSetup {
+        core,
+        ..RtSetup::NONE
+    }
+    .apply();
     for warning in report.warnings {
         eprintln!("bdg-inference: warning: {what}: {warning}; running unpinned");
     }

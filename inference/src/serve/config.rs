@@ -90,8 +90,8 @@ mod tests {
         assert_eq!(read.candidates, 4);
         assert_eq!(read.rank.min_facing_cos, 0.7);
         assert_eq!(read.sampler().expect("sampler"), Sampler::Ancestral);
-        let back: ServeConfig = toml::from_str(&toml::to_string(&read).expect("writes"))
-            .expect("reads back");
+        let back: ServeConfig =
+            toml::from_str(&toml::to_string(&read).expect("writes")).expect("reads back");
         assert_eq!(back, read);
     }
 

@@ -123,9 +123,7 @@ impl Gate {
     /// The cloud with `header` was answered by the set with `set_seq`: wait for the executor.
     pub fn served(&mut self, header: &Header, set_seq: u64) {
         self.last_cloud = Some((header.seq, header.stamp_ns));
-        let (cycle, rejected_goals) = self
-            .status
-            .map_or((0, 0), |s| (s.cycle, s.rejected_goals));
+        let (cycle, rejected_goals) = self.status.map_or((0, 0), |s| (s.cycle, s.rejected_goals));
         self.awaiting = Some(Awaiting {
             set_seq,
             cycle,

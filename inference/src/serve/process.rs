@@ -92,14 +92,22 @@ fn describe(answer: &Answer, set_seq: u64, cloud: &ObjectCloud) -> String {
     );
     match &answer.flagged {
         Some((reason, detail)) => format!("{head}: flagged invalid, {reason:?}: {detail}"),
-        None => format!(
-            "{head}: {} sampled in {:.0} ms, ranked in {:.1} ms: {} accepted, best score {:.3}",
-            answer.sampled,
-            answer.sample_time.as_secs_f64() * 1e3,
-            answer.rank_time.as_secs_f64() * 1e3,
-            answer.accepted(),
-            answer.offered.first().map_or(f64::NAN, |o| o.score)
-        ),
+        None => {
+            let rejected = answer
+                .offered
+                .iter()
+                .find_map(|o| o.rejection.as_deref())
+                .map_or(String::new(), |why| format!("; the best rejected: {why}"));
+            format!(
+                "{head}: {} sampled in {:.0} ms, ranked in {:.1} ms: {} accepted, best score \
+                 {:.3}{rejected}",
+                answer.sampled,
+                answer.sample_time.as_secs_f64() * 1e3,
+                answer.rank_time.as_secs_f64() * 1e3,
+                answer.accepted(),
+                answer.offered.first().map_or(f64::NAN, |o| o.score)
+            )
+        }
     }
 }
 

@@ -64,10 +64,10 @@ impl Answer {
     pub fn fill(&self, header: Header, cloud_seq: u64, set: &mut GraspSet) {
         set.header = header;
         set.cloud_seq = cloud_seq;
-        set.invalid_reason = self
-            .flagged
-            .as_ref()
-            .map_or(GraspSetReason::None, |(reason, _)| *reason) as u32;
+        set.invalid_reason =
+            self.flagged
+                .as_ref()
+                .map_or(GraspSetReason::None, |(reason, _)| *reason) as u32;
         let count = self.offered.len().min(MAX_GRASPS);
         set.count = count as u32;
         for (slot, offered) in set.candidates.iter_mut().zip(&self.offered[..count]) {
@@ -168,11 +168,9 @@ impl<'a> Synthesiser<'a> {
             );
         }
         let started = Instant::now();
-        let samples = model
-            .prepare(points, &mut self.rng)
-            .and_then(|prepared| {
-                model.sample(&prepared, self.candidates, self.sampler, &mut self.rng)
-            });
+        let samples = model.prepare(points, &mut self.rng).and_then(|prepared| {
+            model.sample(&prepared, self.candidates, self.sampler, &mut self.rng)
+        });
         let sample_time = started.elapsed();
         let samples = match samples {
             Ok(samples) => samples,

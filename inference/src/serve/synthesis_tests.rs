@@ -82,10 +82,7 @@ fn box_cloud(seq: u64) -> Box<ObjectCloud> {
     cloud
 }
 
-fn synthesiser<'a>(
-    robot: &'a RobotModel,
-    model: Result<GraspModel, String>,
-) -> Synthesiser<'a> {
+fn synthesiser<'a>(robot: &'a RobotModel, model: Result<GraspModel, String>) -> Synthesiser<'a> {
     let ranker = Ranker::new(robot, RankConfig::default()).expect("rank config");
     Synthesiser::new(
         model,
@@ -126,7 +123,10 @@ fn a_valid_cloud_gives_ranked_candidates_inside_the_limits_flagged_by_the_rankin
     }
     let scores: Vec<f64> = answer.offered.iter().map(|o| o.score).collect();
     let accepted = answer.accepted();
-    assert!(scores[..accepted].windows(2).all(|w| w[0] >= w[1]), "{scores:?}");
+    assert!(
+        scores[..accepted].windows(2).all(|w| w[0] >= w[1]),
+        "{scores:?}"
+    );
     // The samples are the network's: near, not equal to, the grasp it is centred on.
     let centred = centred_model(&robot);
     let mean = &centred.normalisation().joint_mean_rad;

@@ -332,8 +332,8 @@ mod tests {
         let config = StackConfig::parse_named(text, "t.toml").expect("valid");
         assert!(config.launch.inference_with_perception);
         assert_eq!(config.launch.inference_core, Some(0));
-        let handed: toml::Table = toml::from_str(&config.inference_toml().expect("writes"))
-            .expect("reads back");
+        let handed: toml::Table =
+            toml::from_str(&config.inference_toml().expect("writes")).expect("reads back");
         let inference: bdg_inference::serve::ServeConfig = handed["inference"]
             .clone()
             .try_into()

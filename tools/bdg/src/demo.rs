@@ -254,7 +254,9 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         processes.join(", ")
     );
     if config.launch.inference_with_perception && model_path.is_some() {
-        println!("bdg demo: perception runs inside bdg-inference ([launch] inference_with_perception)");
+        println!(
+            "bdg demo: perception runs inside bdg-inference ([launch] inference_with_perception)"
+        );
     }
     if let Some(path) = &model_path {
         println!(
@@ -305,7 +307,8 @@ struct LauncherPorts {
     grasp_sets: Subscriber<GraspSet>,
 }
 
-/// Where the trial's goal comes from.
+/// Where the trial's goal comes from (made once per trial: its size does not matter).
+#[allow(clippy::large_enum_variant)]
 enum GoalSource {
     /// The launcher's analytic grasp of the object the simulator reports.
     Scripted {

@@ -20,7 +20,7 @@ pub fn plot_losses(path: &Path, title: &str, rows: &[(usize, f64, Option<f64>)])
     let low = positive.iter().copied().fold(f64::INFINITY, f64::min);
     let high = positive.iter().copied().fold(0.0, f64::max);
     let last_step = rows.last().map(|r| r.0).unwrap_or(1).max(1);
-    text(&root, 20, 10, title, BLACK.into(), 2).map_err(failed)?;
+    text(&root, 20, 10, title, BLACK, 2).map_err(failed)?;
     if positive.is_empty() {
         return root.present().map_err(|e| failed(e.to_string()));
     }
@@ -55,7 +55,7 @@ pub fn plot_losses(path: &Path, title: &str, rows: &[(usize, f64, Option<f64>)])
     chart
         .draw_series(LineSeries::new(validation, ORANGE.stroke_width(2)))
         .map_err(|e| failed(e.to_string()))?;
-    let ink: RGBColor = BLACK.into();
+    let ink: RGBColor = BLACK;
     for decade in (ylow as i32)..=(yhigh as i32) {
         let y = bottom - ((decade as f64 - ylow) / (yhigh - ylow) * (bottom - top) as f64) as i32;
         text(&root, 8, y - 4, &format!("1e{decade}"), ink, 1).map_err(failed)?;

@@ -205,7 +205,9 @@ fn sense_truth_goals_operator_and_faults_round_trip() {
     );
     // A recording from before the field existed reads as not flagged.
     let mut old = super::grasp_set(&set);
-    old.as_object_mut().expect("object").remove("invalid_reason");
+    old.as_object_mut()
+        .expect("object")
+        .remove("invalid_reason");
     assert_eq!(
         decode_grasp_set(old.to_string().as_bytes())
             .expect("decodes")

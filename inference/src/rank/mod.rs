@@ -10,8 +10,9 @@
 //!   point (on the surface, not in the air) and which side of it the palm is on (not through
 //!   the surface, inside the object);
 //! - clearance above the table: each palm, and the lowest corner of each hand's collision
-//!   boxes (fingers included), over the table plane (configured, or the cloud's lowest
-//!   points: the object stands on the table);
+//!   boxes (fingers included), over the table plane — configured, or where the object seen
+//!   stands: the support of `ObjectGeometry::from_cloud` (a ball's sphere bottom, since its
+//!   lower half is never seen; else the cloud's lowest points);
 //! - the executor's pregrasp q2 — the goal's palm backed off along its normal — solvable by
 //!   IK exactly as the executor solves it ([`IkParams::pregrasp`]);
 //! - the arm joints' margin to their limits.
@@ -22,120 +23,24 @@
 //! candidates costs a few milliseconds (two IK solves of at most 150 iterations each per
 //! candidate, a brute-force nearest point over the cloud, one FK of the hands).
 
-use std::collections::HashMap;
+mod config;
+mod hands;
 
-use bdg_model::{arm_q, hand_base_link, IkError, IkParams, RobotModel};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use serde::{Deserialize, Serialize};
+use bdg_model::grasp::ObjectGeometry;
+use bdg_model::{arm_q, IkError, IkParams, RobotModel};
+use nalgebra::Vector3;
 use shm_schema::{validate_goal, Side, DOF, JOINT_LIMITS};
 
 use crate::error::InferenceError;
 use crate::model::Sample;
 
-/// Fraction of the cloud's points below the table estimate: the object's lowest points stand
-/// on the table; a quantile, not the minimum, so one stray point below it does not count.
+pub use config::RankConfig;
+use hands::{hand_corners, HandCorner};
+
+/// Fraction of the cloud's points below the table estimate when the cloud gives no object
+/// geometry (too few points, degenerate): a quantile, not the minimum, so one stray point
+/// below it does not count.
 pub const TABLE_QUANTILE: f64 = 0.02;
-
-/// Thresholds and weights of the ranking. Defaults are the executor's own figures where it has
-/// one (the pregrasp back-off) and otherwise chosen so that the analytic grasp of every shipped
-/// object passes with margin.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct RankConfig {
-    /// The executor's pregrasp back-off along each palm normal, m
-    /// (`ExecutorConfig::pregrasp_backoff_m`, 0.08 as shipped).
-    pub pregrasp_backoff_m: f64,
-    /// Least −(n_left · n_right): the palm normals must be this close to opposed (0.5: within
-    /// 60°).
-    pub min_opposition_cos: f64,
-    /// Least cosine between each palm normal and the direction from the palm to the cloud's
-    /// centroid (0.5: within 60°).
-    pub min_facing_cos: f64,
-    /// Farthest a palm may be from the nearest cloud point, m.
-    pub max_surface_distance_m: f64,
-    /// Farthest the nearest cloud point may lie behind a palm, along its normal, m: more, and
-    /// the palm has passed through the surface into the object.
-    pub max_penetration_m: f64,
-    /// Table height in the torso frame, m; absent: the cloud's lowest points
-    /// ([`TABLE_QUANTILE`]).
-    pub table_z_m: Option<f64>,
-    /// Least height of each palm origin above the table, m.
-    pub min_palm_clearance_m: f64,
-    /// Least height of the lowest corner of each hand's collision boxes (fingers included)
-    /// above the table, m (negative: a finger under the table top).
-    pub min_hand_clearance_m: f64,
-    /// Least distance of every arm joint to its limits, rad (0: at a limit is executable).
-    pub min_joint_margin_rad: f64,
-    /// Score per metre of the palms' mean distance to the surface (subtracted).
-    pub surface_weight_per_m: f64,
-    /// Score per radian of joint margin, counted up to [`RankConfig::margin_cap_rad`].
-    pub margin_weight_per_rad: f64,
-    /// Joint margin beyond which more margin scores nothing, rad.
-    pub margin_cap_rad: f64,
-    /// Score per metre of hand clearance above the table, counted up to
-    /// [`RankConfig::clearance_cap_m`].
-    pub clearance_weight_per_m: f64,
-    /// Hand clearance beyond which more scores nothing, m.
-    pub clearance_cap_m: f64,
-}
-
-impl Default for RankConfig {
-    fn default() -> Self {
-        RankConfig {
-            pregrasp_backoff_m: 0.08,
-            min_opposition_cos: 0.5,
-            min_facing_cos: 0.5,
-            max_surface_distance_m: 0.10,
-            max_penetration_m: 0.02,
-            table_z_m: None,
-            min_palm_clearance_m: 0.03,
-            min_hand_clearance_m: 0.0,
-            min_joint_margin_rad: 0.0,
-            surface_weight_per_m: 10.0,
-            margin_weight_per_rad: 1.0,
-            margin_cap_rad: 0.2,
-            clearance_weight_per_m: 4.0,
-            clearance_cap_m: 0.05,
-        }
-    }
-}
-
-impl RankConfig {
-    /// Every value finite and in its range.
-    pub fn validate(&self) -> Result<(), InferenceError> {
-        let named = [
-            ("pregrasp_backoff_m", self.pregrasp_backoff_m, 0.0, 1.0),
-            ("min_opposition_cos", self.min_opposition_cos, -1.0, 1.0),
-            ("min_facing_cos", self.min_facing_cos, -1.0, 1.0),
-            ("max_surface_distance_m", self.max_surface_distance_m, 0.0, 10.0),
-            ("max_penetration_m", self.max_penetration_m, 0.0, 1.0),
-            ("min_palm_clearance_m", self.min_palm_clearance_m, -1.0, 1.0),
-            ("min_hand_clearance_m", self.min_hand_clearance_m, -1.0, 1.0),
-            ("min_joint_margin_rad", self.min_joint_margin_rad, 0.0, 1.0),
-            ("surface_weight_per_m", self.surface_weight_per_m, 0.0, 1e3),
-            ("margin_weight_per_rad", self.margin_weight_per_rad, 0.0, 1e3),
-            ("margin_cap_rad", self.margin_cap_rad, 0.0, 1.0),
-            ("clearance_weight_per_m", self.clearance_weight_per_m, 0.0, 1e3),
-            ("clearance_cap_m", self.clearance_cap_m, 0.0, 1.0),
-        ];
-        for (name, value, low, high) in named {
-            // NaN fails both comparisons.
-            if !(value >= low && value <= high) {
-                return Err(InferenceError::Config(format!(
-                    "rank {name} = {value} is outside [{low}, {high}]"
-                )));
-            }
-        }
-        if let Some(z) = self.table_z_m {
-            if !z.is_finite() {
-                return Err(InferenceError::Config(format!(
-                    "rank table_z_m = {z} m is not finite"
-                )));
-            }
-        }
-        Ok(())
-    }
-}
 
 /// What the ranking measured of one candidate, per side `[left, right]` where it is per palm.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -185,13 +90,6 @@ impl RankedCandidate {
     }
 }
 
-/// A collision-box corner of a hand link, in that link's frame.
-#[derive(Debug, Clone)]
-struct HandCorner {
-    link: String,
-    corner_in_link: Point3<f64>,
-}
-
 /// The ranking for one robot model: the hands' collision corners found once.
 #[derive(Debug, Clone)]
 pub struct Ranker<'a> {
@@ -205,60 +103,6 @@ struct CloudContext<'c> {
     points: &'c [[f32; 3]],
     centroid: Vector3<f64>,
     table_z_m: f64,
-}
-
-/// The corners of every collision box of the links below `side`'s hand base (its palm and
-/// fingers), in their own link frames. A mesh-only URDF gives none (the hand clearance is then
-/// that of the palm origin).
-fn hand_corners(model: &RobotModel, side: Side) -> Vec<HandCorner> {
-    let urdf = model.urdf();
-    let parent: HashMap<&str, &str> = urdf
-        .joints
-        .iter()
-        .map(|j| (j.child.link.as_str(), j.parent.link.as_str()))
-        .collect();
-    let base = hand_base_link(side);
-    let mut corners = Vec::new();
-    for link in urdf
-        .links
-        .iter()
-        .filter(|link| descends_from(&parent, &link.name, base))
-    {
-        for collision in &link.collision {
-            let urdf_rs::Geometry::Box { size } = &collision.geometry else {
-                continue;
-            };
-            let [x, y, z] = collision.origin.xyz.0;
-            let [roll, pitch, yaw] = collision.origin.rpy.0;
-            let box_in_link = Isometry3::from_parts(
-                Translation3::new(x, y, z),
-                UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-            );
-            for corner in 0..8 {
-                let sign = |bit: usize| if corner & bit == 0 { -0.5 } else { 0.5 };
-                let local = Point3::new(sign(1) * size[0], sign(2) * size[1], sign(4) * size[2]);
-                corners.push(HandCorner {
-                    link: link.name.clone(),
-                    corner_in_link: box_in_link * local,
-                });
-            }
-        }
-    }
-    corners
-}
-
-/// Whether `link` is `ancestor` or below it, walking up `parent` (child → parent link).
-fn descends_from<'u>(parent: &HashMap<&'u str, &'u str>, link: &'u str, ancestor: &str) -> bool {
-    let mut name = link;
-    loop {
-        if name == ancestor {
-            return true;
-        }
-        match parent.get(name) {
-            Some(up) => name = up,
-            None => return false,
-        }
-    }
 }
 
 /// The `fraction` quantile of `values` (sorted in place).
@@ -332,10 +176,15 @@ impl<'a> Ranker<'a> {
         centroid /= cloud.len() as f64;
         let table_z_m = match self.config.table_z_m {
             Some(z) => z,
-            None => {
-                let mut heights: Vec<f64> = cloud.iter().map(|p| p[2] as f64).collect();
-                quantile(&mut heights, TABLE_QUANTILE)
-            }
+            // The model crate's one reading of a cloud's support: the object stands on the
+            // table. A ball's lowest visible point is well above it; its sphere's bottom is not.
+            None => match ObjectGeometry::from_cloud(cloud) {
+                Ok(geometry) => geometry.support_z_m,
+                Err(_) => {
+                    let mut heights: Vec<f64> = cloud.iter().map(|p| p[2] as f64).collect();
+                    quantile(&mut heights, TABLE_QUANTILE)
+                }
+            },
         };
         Ok(CloudContext {
             points: cloud,
@@ -442,9 +291,9 @@ impl<'a> Ranker<'a> {
             }
             if terms.hand_clearance_m[s] < c.min_hand_clearance_m {
                 return Some(format!(
-                    "the {} hand reaches {:.3} m below the table top (least clearance {:.3} m)",
+                    "the {} hand's lowest point is {:+.3} m over the table top (least {:+.3} m)",
                     side_name(side),
-                    -terms.hand_clearance_m[s],
+                    terms.hand_clearance_m[s],
                     c.min_hand_clearance_m
                 ));
             }
@@ -586,5 +435,4 @@ pub fn rank(
 }
 
 #[cfg(test)]
-#[path = "rank_tests.rs"]
 mod tests;

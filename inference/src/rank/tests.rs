@@ -4,6 +4,7 @@
 
 use super::*;
 use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
+use nalgebra::Isometry3;
 use nalgebra::Vector3;
 
 /// The 30 × 40 × 25 cm box of the model's grasp tests, standing on a table at z = 0.
@@ -120,7 +121,10 @@ fn a_reachable_opposed_grasp_ranks_above_unreachable_same_way_and_under_table_on
     let why = rejection_of(&ranked, 1);
     assert!(why.contains("do not face each other"), "{why}");
     let why = rejection_of(&ranked, 2);
-    assert!(why.contains("above the table") || why.contains("below the table"), "{why}");
+    assert!(
+        why.contains("above the table") || why.contains("below the table"),
+        "{why}"
+    );
 }
 
 #[test]
@@ -153,8 +157,9 @@ fn a_palm_inside_the_object_is_rejected() {
     let model = model();
     // The grasp of a box half as wide and 10 cm lower, standing inside the seen one: its palms
     // are 9 cm inside the seen box's faces.
-    let inner = ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.075), [0.30, 0.20, 0.15], 0.0)
-        .expect("box");
+    let inner =
+        ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.075), [0.30, 0.20, 0.15], 0.0)
+            .expect("box");
     let inside = analytic_grasp(&model, &inner, &GraspRules::default())
         .expect("the inner box is graspable")
         .joints_rad;
@@ -167,9 +172,17 @@ fn a_palm_inside_the_object_is_rejected() {
     )
     .expect("config");
     assert_eq!(ranked[0].sample, 1);
-    assert!(ranked[0].terms.expect("measured").surface_ahead_m.iter().all(|&a| a > 0.0));
+    assert!(ranked[0]
+        .terms
+        .expect("measured")
+        .surface_ahead_m
+        .iter()
+        .all(|&a| a > 0.0));
     let why = rejection_of(&ranked, 0);
-    assert!(why.contains("past the surface") && why.contains("inside the object"), "{why}");
+    assert!(
+        why.contains("past the surface") && why.contains("inside the object"),
+        "{why}"
+    );
 }
 
 #[test]
@@ -211,6 +224,10 @@ fn the_table_is_the_clouds_lowest_points_unless_configured() {
     let ranker = Ranker::new(&model, RankConfig::default()).expect("config");
     let table = ranker.table_z_m(&cloud).expect("a table");
     assert!(table.abs() < 0.005, "{table}");
+    // A box seen only from 10 cm up (its foot out of view) stands on no lower table than that.
+    let cut: Vec<[f32; 3]> = cloud.iter().copied().filter(|p| p[2] >= 0.1).collect();
+    let table_cut = ranker.table_z_m(&cut).expect("a table");
+    assert!((0.1..0.13).contains(&table_cut), "{table_cut}");
     // One stray point far below does not drag the table down.
     cloud.push([0.45, 0.0, -0.5]);
     let table = ranker.table_z_m(&cloud).expect("a table");
@@ -226,16 +243,56 @@ fn the_table_is_the_clouds_lowest_points_unless_configured() {
     assert_eq!(configured.table_z_m(&cloud), Some(0.3));
     // A table above the palms rejects the good grasp.
     let ranked = configured.rank(&cloud, &[sample(good_grasp(&model))]);
-    assert!(ranked[0].rejection.as_deref().is_some_and(|w| w.contains("table")));
+    assert!(ranked[0]
+        .rejection
+        .as_deref()
+        .is_some_and(|w| w.contains("table")));
+}
+
+#[test]
+fn the_table_under_a_ball_is_its_spheres_bottom_not_its_lowest_visible_point() {
+    let model = model();
+    // The upper half of a 15 cm ball resting on a table at z = 0: what a camera above sees.
+    let (centre, radius) = (Vector3::new(0.45f64, 0.0, 0.15), 0.15f64);
+    let mut cap = Vec::new();
+    for i in 0..=12 {
+        let elevation = std::f64::consts::FRAC_PI_2 * i as f64 / 12.0;
+        for j in 0..36 {
+            let azimuth = std::f64::consts::TAU * j as f64 / 36.0;
+            let p = centre
+                + radius
+                    * Vector3::new(
+                        elevation.cos() * azimuth.cos(),
+                        elevation.cos() * azimuth.sin(),
+                        elevation.sin(),
+                    );
+            cap.push([p.x as f32, p.y as f32, p.z as f32]);
+        }
+    }
+    let lowest = cap.iter().map(|p| p[2]).fold(f32::INFINITY, f32::min);
+    assert!((lowest - 0.15).abs() < 1e-3);
+    let table = Ranker::new(&model, RankConfig::default())
+        .expect("config")
+        .table_z_m(&cap)
+        .expect("a table");
+    assert!(table.abs() < 0.01, "{table}");
 }
 
 #[test]
 fn an_empty_or_non_finite_cloud_rejects_everything_and_a_bad_config_is_refused() {
     let model = model();
     let good = sample(good_grasp(&model));
-    let ranked = rank(&model, &[], std::slice::from_ref(&good), &RankConfig::default())
-        .expect("config");
-    assert!(ranked[0].rejection.as_deref().is_some_and(|w| w.contains("empty")));
+    let ranked = rank(
+        &model,
+        &[],
+        std::slice::from_ref(&good),
+        &RankConfig::default(),
+    )
+    .expect("config");
+    assert!(ranked[0]
+        .rejection
+        .as_deref()
+        .is_some_and(|w| w.contains("empty")));
     let mut cloud = box_cloud();
     cloud[7][1] = f32::NAN;
     let ranked = rank(&model, &cloud, &[good], &RankConfig::default()).expect("config");
@@ -255,4 +312,3 @@ fn an_empty_or_non_finite_cloud_rejects_everything_and_a_bad_config_is_refused()
     };
     assert!(Ranker::new(&model, bad).is_err());
 }
-
