@@ -9,10 +9,13 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
+use bdg_inference::checkpoint;
 use bdg_inference::config::{ModelConfig, Preset, TrainConfig};
 use bdg_inference::model::PreparedCloud;
 use bdg_inference::normalise::Normalisation;
+use bdg_inference::rank::{RankConfig, Ranker};
 use bdg_inference::{GraspModel, Sampler, Trainer, TrainingSet};
+use bdg_model::RobotModel;
 use candle_core::Device;
 use criterion::Criterion;
 use rand::{Rng, SeedableRng};
@@ -64,6 +67,67 @@ fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
     times[times.len() / 2]
 }
 
+/// What `bdg-inference` runs per cloud with the shipped model (the `cpu` preset) and its
+/// defaults: resample + indices, encoder, DDIM-20 of 16 candidates, ranking of the 16.
+fn shipped_network(rng: &mut ChaCha8Rng) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../inference/models/cpu.safetensors");
+    let (model, _) = match checkpoint::load(&path, &Device::Cpu) {
+        Ok(loaded) => loaded,
+        Err(error) => {
+            println!("\n## Shipped network: NOT MEASURED ({error})");
+            return;
+        }
+    };
+    let robot = RobotModel::own().expect("robot model");
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let raw = cloud(1500, 4);
+    let prepare = median_ms(15, || {
+        black_box(model.prepare(&raw, rng).expect("prepare"));
+    });
+    let prepared = model.prepare(&raw, rng).expect("prepare");
+    let encode = median_ms(15, || {
+        black_box(model.condition(&[&prepared]).expect("encode"));
+    });
+    let condition = model.condition(&[&prepared]).expect("condition");
+    let ddim = median_ms(15, || {
+        black_box(
+            model
+                .sample_conditioned(&condition, 16, Sampler::Ddim(20), rng)
+                .expect("sample"),
+        );
+    });
+    let samples = model
+        .sample(&prepared, 16, Sampler::Ddim(20), rng)
+        .expect("sample");
+    let rank = median_ms(15, || {
+        black_box(ranker.rank(&raw, &samples));
+    });
+    let whole = median_ms(15, || {
+        let prepared = model.prepare(&raw, rng).expect("prepare");
+        let samples = model
+            .sample(&prepared, 16, Sampler::Ddim(20), rng)
+            .expect("sample");
+        black_box(ranker.rank(&raw, &samples));
+    });
+    let encoder = &model.config().encoder;
+    println!(
+        "\n## Shipped network (`cpu` preset: {} points, SA {}×{} and {}×{}), one cloud of 1500 points\n",
+        encoder.points,
+        encoder.levels[0].centres,
+        encoder.levels[0].neighbours,
+        encoder.levels[1].centres,
+        encoder.levels[1].neighbours,
+    );
+    println!("| stage | ms |");
+    println!("|---|---:|");
+    println!("| resample + FPS + ball query | {prepare:.1} |");
+    println!("| encoder | {encode:.1} |");
+    println!("| DDIM 20 steps × 16 | {ddim:.1} |");
+    println!("| ranking of 16 | {rank:.1} |");
+    println!("| all of it, one call after another (target ≤ 30) | {whole:.1} |");
+}
+
 fn paper_trainer() -> Trainer {
     let mut preset = Preset {
         name: "paper".into(),
@@ -81,6 +145,7 @@ fn paper_trainer() -> Trainer {
 }
 
 fn main() {
+    bdg_inference::memory::keep_freed_memory();
     let threads = std::env::var("BDG_BENCH_THREADS").unwrap_or_else(|_| "1".into());
     // candle and rayon read it when they first run: before any tensor exists.
     std::env::set_var("RAYON_NUM_THREADS", &threads);
@@ -169,6 +234,7 @@ fn main() {
     row("DDIM 20 steps × 16", ddim, Some((70.0, 70.0)));
     row("AdamW step, batch 16", step, Some((2600.0, 2600.0)));
     row("DDIM-20 + encoder (16)", ddim + encoder, None);
+    shipped_network(&mut rng);
 
     println!("\n## DDIM-20 against K candidates\n");
     println!("| K | ms |");

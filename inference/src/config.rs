@@ -159,6 +159,41 @@ impl ModelConfig {
         config
     }
 
+    /// A tiny network of the same shape for tests: 128 points, two set abstractions, a
+    /// 32-d code, T = 50 — milliseconds to run on a shared CPU.
+    pub fn tiny() -> Self {
+        ModelConfig {
+            encoder: EncoderConfig {
+                points: 128,
+                levels: vec![
+                    SetAbstraction {
+                        centres: 32,
+                        neighbours: 8,
+                        radius_m: 0.1,
+                        mlp: vec![16, 16],
+                    },
+                    SetAbstraction {
+                        centres: 8,
+                        neighbours: 8,
+                        radius_m: 0.2,
+                        mlp: vec![32],
+                    },
+                ],
+                global_mlp: vec![32],
+            },
+            denoiser: DenoiserConfig {
+                hidden: 64,
+                layers: 3,
+                time_embedding: 16,
+            },
+            diffusion: DiffusionConfig {
+                steps: 50,
+                beta_start: 1e-4,
+                beta_end: 0.02,
+            },
+        }
+    }
+
     /// Width of the code.
     pub fn code_width(&self) -> usize {
         self.encoder.global_mlp.last().copied().unwrap_or(0)

@@ -107,6 +107,20 @@ impl Denoiser {
             .forward(&self.time_table.index_select(t, 0)?)
     }
 
+    /// The first layer's terms that do not depend on x_t: condition + time + bias,
+    /// broadcast to [M, hidden] (a sampler computes them for all its steps at once).
+    pub fn fixed_terms(
+        &self,
+        condition_term: &Tensor,
+        time_term: &Tensor,
+    ) -> Result<Tensor, InferenceError> {
+        let terms = condition_term.broadcast_add(time_term)?;
+        Ok(match &self.first_x.bias {
+            Some(bias) => terms.broadcast_add(bias)?,
+            None => terms,
+        })
+    }
+
     /// ε̂ [M, 26] for x_t [M, 26], with condition and time terms broadcastable to [M, hidden].
     pub fn forward(
         &self,
@@ -114,11 +128,15 @@ impl Denoiser {
         condition_term: &Tensor,
         time_term: &Tensor,
     ) -> Result<Tensor, InferenceError> {
-        let mut h = self
-            .first_x
-            .forward(x)?
-            .broadcast_add(condition_term)?
-            .broadcast_add(time_term)?
+        self.forward_from_terms(x, &self.fixed_terms(condition_term, time_term)?)
+    }
+
+    /// ε̂ [M, 26] for x_t [M, 26] and the first layer's fixed terms, broadcastable to
+    /// [M, hidden].
+    pub fn forward_from_terms(&self, x: &Tensor, terms: &Tensor) -> Result<Tensor, InferenceError> {
+        let mut h = x
+            .matmul(&self.first_x.weight)?
+            .broadcast_add(terms)?
             .silu()?;
         let last = self.rest.len() - 1;
         for (index, layer) in self.rest.iter().enumerate() {

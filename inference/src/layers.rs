@@ -171,9 +171,57 @@ impl ReluMlp {
 
     /// Apply to rows.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor, InferenceError> {
+        self.forward_layers(x, &self.layers)
+    }
+
+    /// The first layer (a set abstraction applies it before its gather).
+    pub fn first(&self) -> Option<&Linear> {
+        self.layers.first()
+    }
+
+    /// Max-pooled over each of `groups` equal groups of rows: `x` through every layer.
+    pub fn forward_pooled(&self, x: &Tensor, groups: usize) -> Result<Tensor, InferenceError> {
+        self.pooled(x, &self.layers, groups)
+    }
+
+    /// Max-pooled over groups: rows `h`, the first layer's output, through the other layers.
+    pub fn forward_after_first_pooled(
+        &self,
+        h: &Tensor,
+        groups: usize,
+    ) -> Result<Tensor, InferenceError> {
+        self.pooled(h, self.layers.get(1..).unwrap_or(&[]), groups)
+    }
+
+    /// The last layer and the pool fused (its activation is never stored); with no layer
+    /// left, the pool of `x` itself (already ≥ 0, so a zero bias and ReLU change nothing).
+    fn pooled(
+        &self,
+        x: &Tensor,
+        layers: &[Linear],
+        groups: usize,
+    ) -> Result<Tensor, InferenceError> {
+        let Some((last, before)) = layers.split_last() else {
+            let zeros = Tensor::zeros(x.dim(1)?, x.dtype(), x.device())?;
+            return Ok(crate::ops::bias_relu_max(x, &zeros, groups)?);
+        };
+        let h = self.forward_layers(x, before)?;
+        let y = h.matmul(&last.weight)?;
+        let bias = match &last.bias {
+            Some(bias) => bias.clone(),
+            None => Tensor::zeros(y.dim(1)?, y.dtype(), y.device())?,
+        };
+        Ok(crate::ops::bias_relu_max(&y, &bias, groups)?)
+    }
+
+    fn forward_layers(&self, x: &Tensor, layers: &[Linear]) -> Result<Tensor, InferenceError> {
         let mut h = x.clone();
-        for layer in &self.layers {
-            h = layer.forward(&h)?.relu()?;
+        for layer in layers {
+            let y = h.matmul(&layer.weight)?;
+            h = match &layer.bias {
+                Some(bias) => crate::ops::bias_relu(&y, bias)?,
+                None => y.relu()?,
+            };
         }
         Ok(h)
     }

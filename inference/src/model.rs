@@ -349,6 +349,14 @@ impl GraspModel {
                     .collect()
             }
         };
+        // Every step's condition + time + bias term in one matmul, before the loop.
+        let rows: Vec<u32> = timesteps.iter().map(|&t| t as u32).collect();
+        let terms = self.denoiser.fixed_terms(
+            &condition_term,
+            &self
+                .denoiser
+                .time_term(&Tensor::from_vec(rows, timesteps.len(), &self.device)?)?,
+        )?;
         if let (Sampler::Ddim(_), Some(&first)) = (sampler, timesteps.first()) {
             // The paper's schedule ends at ᾱ_T ≈ 0.13, not at pure noise: x_T still holds
             // √ᾱ_T ≈ 0.37 of the clean sample. The ancestral sampler's injected noise
@@ -356,47 +364,44 @@ impl GraspModel {
             // it and pulls every sample toward the data mean. So the start is moved to
             // q(x_T | x̂_0) with the network's own first estimate: x_T ← √ᾱ_T x̂_0 + √(1−ᾱ_T) z,
             // the same z (one extra network evaluation, still deterministic).
-            let time_term =
-                self.denoiser
-                    .time_term(&Tensor::from_vec(vec![first as u32], 1, &self.device)?)?;
-            let eps = self.denoiser.forward(&x, &condition_term, &time_term)?;
+            let eps = self
+                .denoiser
+                .forward_from_terms(&x, &terms.narrow(0, 0, 1)?)?;
             let alpha_bar = self.schedule.alpha_cumprod(first);
             let x0 = ((&x - (&eps * (1.0 - alpha_bar).sqrt())?)? * (1.0 / alpha_bar.sqrt()))?;
             x = ((x0 * alpha_bar.sqrt())? + (&x * (1.0 - alpha_bar).sqrt())?)?;
         }
         for (position, &t) in timesteps.iter().enumerate() {
-            let time_term =
-                self.denoiser
-                    .time_term(&Tensor::from_vec(vec![t as u32], 1, &self.device)?)?;
-            let eps = self.denoiser.forward(&x, &condition_term, &time_term)?;
+            let eps = self
+                .denoiser
+                .forward_from_terms(&x, &terms.narrow(0, position, 1)?)?;
             let alpha_bar = self.schedule.alpha_cumprod(t);
-            x = match sampler {
+            // Each update is x·a + ε̂·b with scalars a, b of the schedule.
+            let (a, b) = match sampler {
                 Sampler::Ancestral => {
                     let beta = self.schedule.beta(t);
-                    let mean = ((&x - (eps * (beta / (1.0 - alpha_bar).sqrt()))?)?
-                        * (1.0 / (1.0 - beta).sqrt()))?;
-                    let variance = self.schedule.posterior_variance(t);
-                    if t > 0 {
-                        let z = Tensor::from_vec(
-                            standard_normals(k * DOF, rng),
-                            (k, DOF),
-                            &self.device,
-                        )?;
-                        (mean + (z * variance.sqrt())?)?
-                    } else {
-                        mean
-                    }
+                    let scale = 1.0 / (1.0 - beta).sqrt();
+                    (scale, -scale * beta / (1.0 - alpha_bar).sqrt())
                 }
                 Sampler::Ddim(_) => {
+                    // x̂_0 = (x − √(1−ᾱ) ε̂)/√ᾱ; x' = √ᾱ' x̂_0 + √(1−ᾱ') ε̂.
                     let previous = timesteps
                         .get(position + 1)
                         .map(|&p| self.schedule.alpha_cumprod(p))
                         .unwrap_or(1.0);
-                    let x0 =
-                        ((&x - (&eps * (1.0 - alpha_bar).sqrt())?)? * (1.0 / alpha_bar.sqrt()))?;
-                    ((x0 * previous.sqrt())? + (eps * (1.0 - previous).sqrt())?)?
+                    let ratio = (previous / alpha_bar).sqrt();
+                    (
+                        ratio,
+                        (1.0 - previous).sqrt() - ratio * (1.0 - alpha_bar).sqrt(),
+                    )
                 }
             };
+            x = (x.affine(a, 0.0)? + eps.affine(b, 0.0)?)?;
+            if sampler == Sampler::Ancestral && t > 0 {
+                let variance = self.schedule.posterior_variance(t);
+                let z = Tensor::from_vec(standard_normals(k * DOF, rng), (k, DOF), &self.device)?;
+                x = (x + z.affine(variance.sqrt(), 0.0)?)?;
+            }
         }
         Ok(x.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?)
     }

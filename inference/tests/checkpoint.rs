@@ -3,10 +3,7 @@
 //! checkpoint is one clear error naming the file.
 
 use bdg_inference::checkpoint::{self, TrainingRecord};
-use bdg_inference::config::{
-    DenoiserConfig, DiffusionConfig, EncoderConfig, ModelConfig, Preset, SetAbstraction,
-    TrainConfig,
-};
+use bdg_inference::config::{ModelConfig, Preset, TrainConfig};
 use bdg_inference::{GraspModel, Trainer, TrainingSet};
 use candle_core::Device;
 use rand::{Rng, SeedableRng};
@@ -16,36 +13,7 @@ use shm_schema::DOF;
 fn tiny_preset() -> Preset {
     Preset {
         name: "tiny".into(),
-        model: ModelConfig {
-            encoder: EncoderConfig {
-                points: 64,
-                levels: vec![
-                    SetAbstraction {
-                        centres: 16,
-                        neighbours: 8,
-                        radius_m: 0.08,
-                        mlp: vec![16, 32],
-                    },
-                    SetAbstraction {
-                        centres: 4,
-                        neighbours: 8,
-                        radius_m: 0.2,
-                        mlp: vec![32],
-                    },
-                ],
-                global_mlp: vec![32, 64],
-            },
-            denoiser: DenoiserConfig {
-                hidden: 64,
-                layers: 4,
-                time_embedding: 16,
-            },
-            diffusion: DiffusionConfig {
-                steps: 50,
-                beta_start: 1e-4,
-                beta_end: 0.02,
-            },
-        },
+        model: ModelConfig::tiny(),
         train: TrainConfig {
             steps: 6,
             batch: 4,

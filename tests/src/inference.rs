@@ -14,9 +14,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use bdg_inference::checkpoint::{self, TrainingRecord};
-use bdg_inference::config::{
-    DenoiserConfig, DiffusionConfig, EncoderConfig, ModelConfig, SetAbstraction,
-};
+use bdg_inference::config::ModelConfig;
 use bdg_inference::normalise::{Normalisation, MIN_JOINT_STD_RAD};
 use bdg_inference::{GraspModel, TrainConfig};
 use bdg_model::grasp::{analytic_grasp, ObjectGeometry};
@@ -32,32 +30,6 @@ use shm_schema::{
 
 use crate::binary;
 
-/// A tiny PointNet++ and denoiser: fast to sample on a shared CPU.
-fn tiny_model_config() -> ModelConfig {
-    ModelConfig {
-        encoder: EncoderConfig {
-            points: 128,
-            levels: vec![SetAbstraction {
-                centres: 32,
-                neighbours: 8,
-                radius_m: 0.1,
-                mlp: vec![16],
-            }],
-            global_mlp: vec![32],
-        },
-        denoiser: DenoiserConfig {
-            hidden: 64,
-            layers: 3,
-            time_embedding: 16,
-        },
-        diffusion: DiffusionConfig {
-            steps: 50,
-            beta_start: 1e-4,
-            beta_end: 0.02,
-        },
-    }
-}
-
 /// Write a random-weight checkpoint centred on `centre_rad` as `dir/NAME.safetensors` (and its
 /// JSON); returns the tensors' path.
 pub fn write_random_checkpoint(dir: &Path, name: &str, centre_rad: &[f64; DOF]) -> PathBuf {
@@ -68,7 +40,7 @@ pub fn write_random_checkpoint(dir: &Path, name: &str, centre_rad: &[f64; DOF]) 
         joint_std_rad: vec![MIN_JOINT_STD_RAD; DOF],
     };
     let model = GraspModel::new(
-        &tiny_model_config(),
+        &ModelConfig::tiny(),
         normalisation,
         11,
         &candle_core::Device::Cpu,

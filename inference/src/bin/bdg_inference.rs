@@ -109,6 +109,7 @@ fn pin(core: Option<usize>, what: &str) {
 }
 
 fn main() -> Result<()> {
+    bdg_inference::memory::keep_freed_memory();
     let args = Args::parse();
     let file = load_config(args.config.as_ref())?;
     let mut config = file.inference;

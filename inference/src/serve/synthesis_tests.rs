@@ -10,34 +10,9 @@ use rand::SeedableRng;
 use shm_schema::{source, Side, Zeroable};
 
 use super::*;
-use crate::config::{DenoiserConfig, DiffusionConfig, EncoderConfig, ModelConfig, SetAbstraction};
+use crate::config::ModelConfig;
 use crate::normalise::{Normalisation, MIN_JOINT_STD_RAD};
 use crate::rank::RankConfig;
-
-fn tiny_config() -> ModelConfig {
-    ModelConfig {
-        encoder: EncoderConfig {
-            points: 128,
-            levels: vec![SetAbstraction {
-                centres: 32,
-                neighbours: 8,
-                radius_m: 0.1,
-                mlp: vec![16],
-            }],
-            global_mlp: vec![32],
-        },
-        denoiser: DenoiserConfig {
-            hidden: 64,
-            layers: 3,
-            time_embedding: 16,
-        },
-        diffusion: DiffusionConfig {
-            steps: 50,
-            beta_start: 1e-4,
-            beta_end: 0.02,
-        },
-    }
-}
 
 fn box_geometry() -> ObjectGeometry {
     ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.125), [0.30, 0.40, 0.25], 0.0)
@@ -54,7 +29,7 @@ fn centred_model(robot: &RobotModel) -> GraspModel {
         joint_mean_rad: goal.to_vec(),
         joint_std_rad: vec![MIN_JOINT_STD_RAD; DOF],
     };
-    GraspModel::new(&tiny_config(), normalisation, 5, &Device::Cpu).expect("model")
+    GraspModel::new(&ModelConfig::tiny(), normalisation, 5, &Device::Cpu).expect("model")
 }
 
 /// The box's top and its two faces along the torso's y every 2 cm, as a cloud message.
@@ -211,7 +186,7 @@ fn a_set_whose_candidates_the_ranking_rejects_carries_them_unflagged_and_is_flag
         joint_mean_rad: raised.to_vec(),
         joint_std_rad: vec![MIN_JOINT_STD_RAD; DOF],
     };
-    let model = GraspModel::new(&tiny_config(), rest, 5, &Device::Cpu).expect("model");
+    let model = GraspModel::new(&ModelConfig::tiny(), rest, 5, &Device::Cpu).expect("model");
     let mut synthesiser = synthesiser(&robot, Ok(model));
     let answer = synthesiser.answer(&box_cloud(9));
     let (reason, detail) = answer.flagged.clone().expect("flagged");

@@ -136,20 +136,9 @@ fn write_losses(path: &Path, rows: &[LossRow]) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Keep freed memory in the heap: candle allocates every intermediate tensor afresh, and
-/// glibc's default of returning it to the kernel made a third of a training step page faults.
-pub fn keep_freed_memory() {
-    // SAFETY: mallopt only sets allocator parameters; called before any thread starts.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
-        libc::mallopt(libc::M_TOP_PAD, 256 << 20);
-    }
-}
-
 /// Run `bdg train`.
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    keep_freed_memory();
+    bdg_inference::memory::keep_freed_memory();
     let mut preset = Preset::named_or_file(&args.config)?;
     if let Some(steps) = args.steps {
         if steps == 0 {

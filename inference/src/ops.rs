@@ -1,0 +1,506 @@
+//! Fused CPU kernels for the encoder's three hot spots, each with its backward pass.
+//!
+//! candle builds a ReLU layer from a broadcast add and a ReLU, a max-pool from a reduction
+//! whose backward compares every input with the broadcast maximum, and the grouped first
+//! layer from a gather, a broadcast subtract and a ReLU: each a full pass over (and a fresh
+//! allocation of) tensors of up to B·512·32 rows. These do each in one pass, and the last
+//! layer of a shared MLP and its max-pool together, so its activation is never stored. Off the CPU
+//! (the `cuda` feature) the same functions fall back to candle's composite ops, so every
+//! device computes the same function.
+
+use std::sync::OnceLock;
+
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, CustomOp3, Layout, Shape, Tensor};
+
+type CandleResult<T> = candle_core::Result<T>;
+
+/// The contiguous f32 slice of a storage, or an error naming the op.
+fn f32_slice<'a>(
+    storage: &'a CpuStorage,
+    layout: &Layout,
+    op: &'static str,
+) -> CandleResult<&'a [f32]> {
+    let values = match storage {
+        CpuStorage::F32(values) => values,
+        _ => return Err(candle_core::Error::Msg(format!("{op}: f32 only"))),
+    };
+    match layout.contiguous_offsets() {
+        Some((start, end)) => Ok(&values[start..end]),
+        None => Err(candle_core::Error::Msg(format!(
+            "{op}: needs a contiguous input"
+        ))),
+    }
+}
+
+/// `relu(x + bias)` for rows `x` [M, C] and `bias` [C].
+pub fn bias_relu(x: &Tensor, bias: &Tensor) -> CandleResult<Tensor> {
+    if !x.device().is_cpu() {
+        return x.broadcast_add(bias)?.relu();
+    }
+    x.contiguous()?.apply_op2(&bias.contiguous()?, BiasRelu)
+}
+
+/// `max_k relu(x[g·K + k] + bias)` → [G, C] for rows `x` [G·K, C], `bias` [C]: a shared
+/// MLP's last layer and the max-pool over each group in one pass, so the [G·K, C] activation
+/// is never stored; the gradient goes to each (group, channel)'s first maximum.
+pub fn bias_relu_max(x: &Tensor, bias: &Tensor, groups: usize) -> CandleResult<Tensor> {
+    let (rows, c) = x.dims2()?;
+    if !x.device().is_cpu() {
+        return x
+            .broadcast_add(bias)?
+            .relu()?
+            .reshape((groups, rows / groups.max(1), c))?
+            .max(1);
+    }
+    x.contiguous()?.apply_op2(
+        &bias.contiguous()?,
+        BiasReluMax {
+            groups,
+            argmax: OnceLock::new(),
+        },
+    )
+}
+
+/// `relu(points[groups[g·K + k]] − centres[g])` → [G·K, C], for per-point terms `points`
+/// [P, C], per-centre terms `centres` [G, C] and `groups` [G·K] (u32 rows of `points`): the
+/// first layer of a set abstraction applied before the gather, so its matmul runs once per
+/// point instead of once per (centre, neighbour).
+pub fn gather_sub_relu(points: &Tensor, centres: &Tensor, groups: &Tensor) -> CandleResult<Tensor> {
+    let (g, c) = centres.dims2()?;
+    let k = groups.dim(0)? / g.max(1);
+    if !points.device().is_cpu() {
+        return points
+            .index_select(groups, 0)?
+            .reshape((g, k, c))?
+            .broadcast_sub(&centres.reshape((g, 1, c))?)?
+            .relu()?
+            .reshape((g * k, c));
+    }
+    points
+        .contiguous()?
+        .apply_op3(&centres.contiguous()?, &groups.contiguous()?, GatherSubRelu)
+}
+
+/// ReLU that keeps a NaN a NaN (`f32::max` would turn it into 0).
+#[inline]
+fn relu(v: f32) -> f32 {
+    if v < 0.0 {
+        0.0
+    } else {
+        v
+    }
+}
+
+/// `grad` where `y > 0`, else 0 (ReLU's backward from its output).
+fn relu_mask(y: &Tensor, grad: &Tensor) -> CandleResult<Tensor> {
+    y.contiguous()?
+        .apply_op2_no_bwd(&grad.contiguous()?, &ReluMask)
+}
+
+/// The sum over the middle axis of `x` [G, K, C] → [G, C] (no gradient): candle's sum over a
+/// leading axis takes a divide per element.
+fn group_sum(x: &Tensor) -> CandleResult<Tensor> {
+    if !x.device().is_cpu() {
+        return x.sum(1);
+    }
+    x.contiguous()?.apply_op1_no_bwd(&GroupSum)
+}
+
+struct GroupSum;
+
+impl CustomOp1 for GroupSum {
+    fn name(&self) -> &'static str {
+        "group-sum"
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> CandleResult<(CpuStorage, Shape)> {
+        let x = f32_slice(storage, layout, self.name())?;
+        let (g, k, c) = layout.shape().dims3()?;
+        let mut out = vec![0.0f32; g * c];
+        if k > 0 && c > 0 {
+            for (group, sums) in x.chunks_exact(k * c).zip(out.chunks_exact_mut(c)) {
+                for row in group.chunks_exact(c) {
+                    for (s, &v) in sums.iter_mut().zip(row) {
+                        *s += v;
+                    }
+                }
+            }
+        }
+        Ok((CpuStorage::F32(out), Shape::from((g, c))))
+    }
+}
+
+struct BiasRelu;
+
+impl CustomOp2 for BiasRelu {
+    fn name(&self) -> &'static str {
+        "bias-relu"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> CandleResult<(CpuStorage, Shape)> {
+        let x = f32_slice(s1, l1, self.name())?;
+        let bias = f32_slice(s2, l2, self.name())?;
+        let (_, c) = l1.shape().dims2()?;
+        if bias.len() != c || c == 0 {
+            return Err(candle_core::Error::Msg(format!(
+                "bias-relu: bias of {} for rows of {c}",
+                bias.len()
+            )));
+        }
+        let mut out = Vec::with_capacity(x.len());
+        for row in x.chunks_exact(c) {
+            out.extend(row.iter().zip(bias).map(|(v, b)| relu(v + b)));
+        }
+        Ok((CpuStorage::F32(out), l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        _x: &Tensor,
+        _bias: &Tensor,
+        y: &Tensor,
+        grad: &Tensor,
+    ) -> CandleResult<(Option<Tensor>, Option<Tensor>)> {
+        let grad_x = relu_mask(y, grad)?;
+        let (m, c) = grad_x.dims2()?;
+        let grad_bias = group_sum(&grad_x.reshape((1, m, c))?)?.reshape(c)?;
+        Ok((Some(grad_x), Some(grad_bias)))
+    }
+}
+
+struct ReluMask;
+
+impl CustomOp2 for ReluMask {
+    fn name(&self) -> &'static str {
+        "relu-mask"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> CandleResult<(CpuStorage, Shape)> {
+        let y = f32_slice(s1, l1, self.name())?;
+        let grad = f32_slice(s2, l2, self.name())?;
+        if y.len() != grad.len() {
+            return Err(candle_core::Error::Msg("relu-mask: shapes differ".into()));
+        }
+        let out = y
+            .iter()
+            .zip(grad)
+            .map(|(&y, &g)| if y > 0.0 { g } else { 0.0 })
+            .collect();
+        Ok((CpuStorage::F32(out), l1.shape().clone()))
+    }
+}
+
+struct BiasReluMax {
+    groups: usize,
+    /// Row within its group of each (group, channel)'s maximum, from the forward pass.
+    argmax: OnceLock<Vec<u32>>,
+}
+
+impl CustomOp2 for BiasReluMax {
+    fn name(&self) -> &'static str {
+        "bias-relu-max"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> CandleResult<(CpuStorage, Shape)> {
+        let x = f32_slice(s1, l1, self.name())?;
+        let bias = f32_slice(s2, l2, self.name())?;
+        let (rows, c) = l1.shape().dims2()?;
+        let g = self.groups;
+        if g == 0 || rows % g != 0 || rows == 0 || bias.len() != c {
+            return Err(candle_core::Error::Msg(format!(
+                "bias-relu-max: {rows} rows of {c} in {g} groups, bias of {}",
+                bias.len()
+            )));
+        }
+        let k = rows / g;
+        let mut out = Vec::with_capacity(g * c);
+        let mut argmax = vec![0u32; g * c];
+        for (group, values) in x.chunks_exact(k * c).enumerate() {
+            let start = out.len();
+            out.extend(values[..c].iter().zip(bias).map(|(v, b)| v + b));
+            let best = &mut out[start..];
+            let at = &mut argmax[group * c..(group + 1) * c];
+            for (row, values) in values.chunks_exact(c).enumerate().skip(1) {
+                for channel in 0..c {
+                    let v = values[channel] + bias[channel];
+                    // NaN wins and stays, as candle's max keeps it.
+                    if v > best[channel] || (v.is_nan() && !best[channel].is_nan()) {
+                        best[channel] = v;
+                        at[channel] = row as u32;
+                    }
+                }
+            }
+            best.iter_mut().for_each(|v| *v = relu(*v));
+        }
+        // A second forward through the same op instance cannot happen (candle builds one
+        // per call); keep the first's indices if it did.
+        let _ = self.argmax.set(argmax);
+        Ok((CpuStorage::F32(out), Shape::from((g, c))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        _bias: &Tensor,
+        pooled: &Tensor,
+        grad: &Tensor,
+    ) -> CandleResult<(Option<Tensor>, Option<Tensor>)> {
+        let argmax = self.argmax.get().ok_or_else(|| {
+            candle_core::Error::Msg("bias-relu-max: backward before forward".into())
+        })?;
+        let (rows, c) = x.dims2()?;
+        let k = rows / self.groups;
+        let pooled = pooled.flatten_all()?.to_vec1::<f32>()?;
+        let grad = grad.contiguous()?.flatten_all()?.to_vec1::<f32>()?;
+        let mut grad_x = vec![0.0f32; rows * c];
+        let mut grad_bias = vec![0.0f32; c];
+        for (index, (&p, &g)) in pooled.iter().zip(&grad).enumerate() {
+            if p > 0.0 {
+                let (group, channel) = (index / c, index % c);
+                let row = group * k + argmax[index] as usize;
+                grad_x[row * c + channel] = g;
+                grad_bias[channel] += g;
+            }
+        }
+        let device = x.device();
+        Ok((
+            Some(Tensor::from_vec(grad_x, (rows, c), device)?),
+            Some(Tensor::from_vec(grad_bias, c, device)?),
+        ))
+    }
+}
+
+struct GatherSubRelu;
+
+impl GatherSubRelu {
+    fn groups<'a>(storage: &'a CpuStorage, layout: &Layout) -> CandleResult<&'a [u32]> {
+        let values = match storage {
+            CpuStorage::U32(values) => values,
+            _ => {
+                return Err(candle_core::Error::Msg(
+                    "gather-sub-relu: groups must be u32".into(),
+                ))
+            }
+        };
+        match layout.contiguous_offsets() {
+            Some((start, end)) => Ok(&values[start..end]),
+            None => Err(candle_core::Error::Msg(
+                "gather-sub-relu: needs contiguous groups".into(),
+            )),
+        }
+    }
+}
+
+impl CustomOp3 for GatherSubRelu {
+    fn name(&self) -> &'static str {
+        "gather-sub-relu"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> CandleResult<(CpuStorage, Shape)> {
+        let points = f32_slice(s1, l1, self.name())?;
+        let centres = f32_slice(s2, l2, self.name())?;
+        let groups = Self::groups(s3, l3)?;
+        let (p, c) = l1.shape().dims2()?;
+        let (g, c2) = l2.shape().dims2()?;
+        if c != c2 || g == 0 || groups.len() % g != 0 {
+            return Err(candle_core::Error::Msg(format!(
+                "gather-sub-relu: points [{p}, {c}], centres [{g}, {c2}], {} group rows",
+                groups.len()
+            )));
+        }
+        let k = groups.len() / g;
+        let mut out = Vec::with_capacity(groups.len() * c);
+        for (group, rows) in groups.chunks_exact(k).enumerate() {
+            let centre = &centres[group * c..(group + 1) * c];
+            for &row in rows {
+                let row = row as usize;
+                if row >= p {
+                    return Err(candle_core::Error::Msg(format!(
+                        "gather-sub-relu: row {row} of {p} points"
+                    )));
+                }
+                let point = &points[row * c..(row + 1) * c];
+                out.extend(point.iter().zip(centre).map(|(a, b)| relu(a - b)));
+            }
+        }
+        Ok((CpuStorage::F32(out), Shape::from((groups.len(), c))))
+    }
+
+    fn bwd(
+        &self,
+        points: &Tensor,
+        centres: &Tensor,
+        groups: &Tensor,
+        y: &Tensor,
+        grad: &Tensor,
+    ) -> CandleResult<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (g, c) = centres.dims2()?;
+        let k = groups.dim(0)? / g.max(1);
+        let masked = relu_mask(y, grad)?;
+        let grad_points = points.zeros_like()?.index_add(groups, &masked, 0)?;
+        let grad_centres = group_sum(&masked.reshape((g, k, c))?)?.neg()?;
+        Ok((Some(grad_points), Some(grad_centres), None))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    fn random(shape: &[usize], seed: u64) -> Var {
+        let n: usize = shape.iter().product();
+        let values: Vec<f32> = (0..n)
+            .map(|i| {
+                let x = (i as u64 * 2654435761 + seed * 97) % 1000;
+                x as f32 / 500.0 - 1.0
+            })
+            .collect();
+        Var::from_vec(values, shape, &Device::Cpu).expect("var")
+    }
+
+    fn close(a: &Tensor, b: &Tensor) -> f32 {
+        (a - b)
+            .expect("sub")
+            .abs()
+            .expect("abs")
+            .flatten_all()
+            .expect("flat")
+            .max(0)
+            .expect("max")
+            .to_scalar::<f32>()
+            .expect("scalar")
+    }
+
+    /// Each output weighted differently, so every entry of every gradient is checked.
+    fn check_gradients(fused: &Tensor, plain: &Tensor, weights: &Var, vars: &[&Var]) {
+        assert!(close(fused, plain) < 1e-6, "{fused} {plain}");
+        let loss = |t: &Tensor| (t * weights.as_tensor()).and_then(|t| t.sum_all());
+        let g_fused = loss(fused).and_then(|l| l.backward()).expect("backward");
+        let g_plain = loss(plain).and_then(|l| l.backward()).expect("backward");
+        for var in vars {
+            let a = g_fused.get(var.as_tensor()).expect("grad");
+            let b = g_plain.get(var.as_tensor()).expect("grad");
+            assert!(close(a, b) < 1e-5, "{a} {b}");
+        }
+    }
+
+    #[test]
+    fn bias_relu_computes_and_differentiates_as_candles_composite() {
+        let x = random(&[24, 5], 1);
+        let bias = random(&[5], 2);
+        let weights = random(&[24, 5], 3);
+        let fused = bias_relu(x.as_tensor(), bias.as_tensor()).expect("fused");
+        let plain = x
+            .as_tensor()
+            .broadcast_add(bias.as_tensor())
+            .and_then(|t| t.relu())
+            .expect("plain");
+        check_gradients(&fused, &plain, &weights, &[&x, &bias]);
+    }
+
+    #[test]
+    fn bias_relu_max_computes_and_differentiates_as_candles_composite() {
+        let x = random(&[24, 5], 4);
+        let bias = random(&[5], 5);
+        let weights = random(&[6, 5], 6);
+        let fused = bias_relu_max(x.as_tensor(), bias.as_tensor(), 6).expect("fused");
+        let plain = x
+            .as_tensor()
+            .broadcast_add(bias.as_tensor())
+            .and_then(|t| t.relu())
+            .and_then(|t| t.reshape((6, 4, 5)))
+            .and_then(|t| t.max(1))
+            .expect("plain");
+        // Some pooled channels are 0 (every row negative): no gradient flows there.
+        let zeros = fused
+            .flatten_all()
+            .and_then(|t| t.to_vec1::<f32>())
+            .expect("values")
+            .iter()
+            .filter(|&&v| v == 0.0)
+            .count();
+        assert!(zeros > 0 && zeros < 30, "{zeros} of 30 pooled values are 0");
+        check_gradients(&fused, &plain, &weights, &[&x, &bias]);
+        // Rows that do not split into the groups are an error.
+        assert!(bias_relu_max(x.as_tensor(), bias.as_tensor(), 5).is_err());
+    }
+
+    #[test]
+    fn gather_sub_relu_matches_gather_then_subtract() {
+        let points = random(&[7, 3], 4);
+        let centres = random(&[2, 3], 5);
+        let groups =
+            Tensor::from_vec(vec![0u32, 3, 3, 6, 1, 2, 5, 0], 8, &Device::Cpu).expect("groups");
+        let weights = random(&[8, 3], 6);
+        let fused =
+            gather_sub_relu(points.as_tensor(), centres.as_tensor(), &groups).expect("fused");
+        let plain = points
+            .as_tensor()
+            .index_select(&groups, 0)
+            .and_then(|t| t.reshape((2, 4, 3)))
+            .and_then(|t| t.broadcast_sub(&centres.as_tensor().reshape((2, 1, 3))?))
+            .and_then(|t| t.relu())
+            .and_then(|t| t.reshape((8, 3)))
+            .expect("plain");
+        assert!(close(&fused, &plain) < 1e-6);
+        let loss = |t: &Tensor| (t * weights.as_tensor()).and_then(|t| t.sum_all());
+        let g_fused = loss(&fused).and_then(|l| l.backward()).expect("backward");
+        let g_plain = loss(&plain).and_then(|l| l.backward()).expect("backward");
+        for var in [&points, &centres] {
+            let a = g_fused.get(var.as_tensor()).expect("grad");
+            let b = g_plain.get(var.as_tensor()).expect("grad");
+            assert!(close(a, b) < 1e-5, "{a} {b}");
+        }
+        // A row past the points is an error, not a read out of bounds.
+        let bad = Tensor::from_vec(vec![0u32, 9], 2, &Device::Cpu).expect("bad");
+        assert!(gather_sub_relu(
+            points.as_tensor(),
+            &centres.as_tensor().narrow(0, 0, 1).expect("n"),
+            &bad
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn a_nan_input_stays_nan_through_the_fused_ops() {
+        let x =
+            Tensor::from_vec(vec![1.0f32, f32::NAN, 2.0, 0.5], (2, 2), &Device::Cpu).expect("x");
+        let zero = Tensor::zeros(2, candle_core::DType::F32, &Device::Cpu).expect("zero");
+        let y = bias_relu_max(&x, &zero, 1)
+            .and_then(|t| t.to_vec2::<f32>())
+            .expect("max");
+        assert_eq!(y[0][0], 2.0);
+        assert!(y[0][1].is_nan());
+        let y = bias_relu(&x, &zero)
+            .and_then(|t| t.to_vec2::<f32>())
+            .expect("relu");
+        assert!(y[0][1].is_nan());
+    }
+}
