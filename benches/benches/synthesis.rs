@@ -145,10 +145,14 @@ fn paper_trainer() -> Trainer {
 }
 
 fn main() {
-    bdg_inference::memory::keep_freed_memory();
-    let threads = std::env::var("BDG_BENCH_THREADS").unwrap_or_else(|_| "1".into());
-    // candle and rayon read it when they first run: before any tensor exists.
-    std::env::set_var("RAYON_NUM_THREADS", &threads);
+    bdg_inference::runtime::keep_freed_memory();
+    let threads: usize = match std::env::var("BDG_BENCH_THREADS") {
+        Ok(value) => value
+            .parse()
+            .unwrap_or_else(|_| panic!("BDG_BENCH_THREADS={value} is not a thread count")),
+        Err(_) => 1,
+    };
+    bdg_inference::runtime::set_compute_threads(threads);
     let model = model_with_points(2048);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let prepared: PreparedCloud = model.prepare(&cloud(2048, 0), &mut rng).expect("prepare");

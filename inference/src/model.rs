@@ -312,6 +312,33 @@ impl GraspModel {
             .collect())
     }
 
+    /// Run the whole path once on a made-up cloud (a sphere at the training clouds' centre),
+    /// so that the first real request does not pay for the heap's first growth and the
+    /// compute threads' start: a served process calls it after loading. The result is
+    /// discarded.
+    pub fn warm_up(&self, k: usize, sampler: Sampler) -> Result<(), InferenceError> {
+        let centre = self.normalisation.cloud_centre_m;
+        let radius = 0.5 * self.normalisation.cloud_scale_m;
+        let n = self.config.encoder.points.max(MIN_CLOUD_POINTS);
+        let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+        let cloud: Vec<[f32; 3]> = (0..n)
+            .map(|i| {
+                let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+                let ring = (1.0 - z * z).sqrt();
+                let angle = golden * i as f32;
+                [
+                    centre[0] + radius * ring * angle.cos(),
+                    centre[1] + radius * ring * angle.sin(),
+                    centre[2] + radius * z,
+                ]
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let prepared = self.prepare(&cloud, &mut rng)?;
+        self.sample(&prepared, k, sampler, &mut rng)?;
+        Ok(())
+    }
+
     /// `k` denoised vectors in normalised units, [k·26].
     pub fn sample_unit(
         &self,

@@ -14,7 +14,7 @@
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use bdg_inference::checkpoint;
@@ -65,6 +65,10 @@ struct Args {
     /// Run perception in this process too, on a thread of its own.
     #[arg(long)]
     perception: bool,
+    /// candle's compute threads for synthesis. One: the process is pinned to one core, where a
+    /// second worker would only spin waiting for the first.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(usize))]
+    threads: usize,
     /// Pin the perception thread to this core (with --perception).
     #[arg(long, value_name = "N", requires = "perception")]
     perception_core: Option<usize>,
@@ -109,8 +113,9 @@ fn pin(core: Option<usize>, what: &str) {
 }
 
 fn main() -> Result<()> {
-    bdg_inference::memory::keep_freed_memory();
+    bdg_inference::runtime::keep_freed_memory();
     let args = Args::parse();
+    bdg_inference::runtime::set_compute_threads(args.threads);
     let file = load_config(args.config.as_ref())?;
     let mut config = file.inference;
     if let Some(model) = &args.model {
@@ -163,6 +168,14 @@ fn main() -> Result<()> {
                 args.core
                     .map_or("unpinned".to_string(), |core| core.to_string())
             );
+            let started = Instant::now();
+            match model.warm_up(config.candidates, sampler) {
+                Ok(()) => eprintln!(
+                    "bdg-inference: warmed up in {:.0} ms (one made-up cloud)",
+                    started.elapsed().as_secs_f64() * 1e3
+                ),
+                Err(error) => eprintln!("bdg-inference: warning: warm-up failed: {error}"),
+            }
             Ok(model)
         }
         Err(error) => {

@@ -44,6 +44,10 @@ pub struct TrainArgs {
     /// `cpu`, or `cuda` (a build with `--features cuda`).
     #[arg(long, default_value = "cpu")]
     pub device: String,
+    /// candle's CPU threads (default: the cores this process may run on). Its workers wait by
+    /// spinning, so on a machine busy with other work 1 is faster.
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 fn training_set(pairs: &Pairs) -> TrainingSet {
@@ -138,7 +142,14 @@ fn write_losses(path: &Path, rows: &[LossRow]) -> Result<()> {
 
 /// Run `bdg train`.
 pub fn run(args: &TrainArgs) -> Result<ExitCode> {
-    bdg_inference::memory::keep_freed_memory();
+    bdg_inference::runtime::keep_freed_memory();
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    if threads == 0 {
+        bail!("--threads must be at least 1");
+    }
+    bdg_inference::runtime::set_compute_threads(threads);
     let mut preset = Preset::named_or_file(&args.config)?;
     if let Some(steps) = args.steps {
         if steps == 0 {
@@ -195,7 +206,8 @@ pub fn run(args: &TrainArgs) -> Result<ExitCode> {
     let [train_pairs, validation_pairs] = trainer.pairs();
     eprintln!(
         "bdg train: preset {} — {} learned values; {} training pairs ({} views each), {} \
-         validation pairs (held-out objects); batch {} × {} draws, {} steps, lr {}",
+         validation pairs (held-out objects); batch {} × {} draws, {} steps, lr {}, {threads} \
+         thread(s)",
         preset.name,
         trainer.model().params().count(),
         train_pairs,
