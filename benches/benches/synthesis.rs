@@ -3,8 +3,9 @@
 //! T = 200) with untrained weights — the work does not depend on their values.
 //!
 //! `cargo bench -p bdg_benches --bench synthesis` — criterion's report, then a table of
-//! medians beside the PyTorch 2.15 figures measured on this machine (DEVELOPERS.md), and how
-//! cost grows with K candidates and N points. `BDG_BENCH_THREADS=2` uses both cores.
+//! medians and fastest runs beside the PyTorch 2.15 figures measured on this machine
+//! (DEVELOPERS.md), what the shipped network costs per cloud (encoder + DDIM-20 + ranking),
+//! and how cost grows with K candidates and N points. `BDG_BENCH_THREADS=2` uses both cores.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -54,7 +55,9 @@ fn model_with_points(points: usize) -> GraspModel {
     GraspModel::new(&config, normalisation(), 1, &Device::Cpu).expect("model")
 }
 
-fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
+/// Median and fastest of `runs` timed calls after one untimed, ms. On a machine shared with
+/// other work the fastest is the closer figure for the code's own cost; both are reported.
+fn timed_ms(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
     f();
     let mut times: Vec<f64> = (0..runs)
         .map(|_| {
@@ -64,7 +67,11 @@ fn median_ms(runs: usize, mut f: impl FnMut()) -> f64 {
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    (times[times.len() / 2], times[0])
+}
+
+fn median_ms(runs: usize, f: impl FnMut()) -> f64 {
+    timed_ms(runs, f).0
 }
 
 /// What `bdg-inference` runs per cloud with the shipped model (the `cpu` preset) and its
@@ -82,15 +89,15 @@ fn shipped_network(rng: &mut ChaCha8Rng) {
     let robot = RobotModel::own().expect("robot model");
     let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
     let raw = cloud(1500, 4);
-    let prepare = median_ms(15, || {
+    let prepare = timed_ms(15, || {
         black_box(model.prepare(&raw, rng).expect("prepare"));
     });
     let prepared = model.prepare(&raw, rng).expect("prepare");
-    let encode = median_ms(15, || {
+    let encode = timed_ms(15, || {
         black_box(model.condition(&[&prepared]).expect("encode"));
     });
     let condition = model.condition(&[&prepared]).expect("condition");
-    let ddim = median_ms(15, || {
+    let ddim = timed_ms(15, || {
         black_box(
             model
                 .sample_conditioned(&condition, 16, Sampler::Ddim(20), rng)
@@ -100,10 +107,10 @@ fn shipped_network(rng: &mut ChaCha8Rng) {
     let samples = model
         .sample(&prepared, 16, Sampler::Ddim(20), rng)
         .expect("sample");
-    let rank = median_ms(15, || {
+    let rank = timed_ms(15, || {
         black_box(ranker.rank(&raw, &samples));
     });
-    let whole = median_ms(15, || {
+    let whole = timed_ms(15, || {
         let prepared = model.prepare(&raw, rng).expect("prepare");
         let samples = model
             .sample(&prepared, 16, Sampler::Ddim(20), rng)
@@ -119,13 +126,17 @@ fn shipped_network(rng: &mut ChaCha8Rng) {
         encoder.levels[1].centres,
         encoder.levels[1].neighbours,
     );
-    println!("| stage | ms |");
-    println!("|---|---:|");
-    println!("| resample + FPS + ball query | {prepare:.1} |");
-    println!("| encoder | {encode:.1} |");
-    println!("| DDIM 20 steps × 16 | {ddim:.1} |");
-    println!("| ranking of 16 | {rank:.1} |");
-    println!("| all of it, one call after another (target ≤ 30) | {whole:.1} |");
+    println!("| stage | median ms | fastest ms |");
+    println!("|---|---:|---:|");
+    for (stage, (median, fastest)) in [
+        ("resample + FPS + ball query", prepare),
+        ("encoder", encode),
+        ("DDIM 20 steps × 16", ddim),
+        ("ranking of 16", rank),
+        ("all of it, one call after another (target ≤ 30)", whole),
+    ] {
+        println!("| {stage} | {median:.1} | {fastest:.1} |");
+    }
 }
 
 fn paper_trainer() -> Trainer {
@@ -189,20 +200,20 @@ fn main() {
     criterion.final_summary();
 
     // The table: medians of our own loops (criterion's figures above agree within noise).
-    let encoder = median_ms(15, || {
+    let encoder = timed_ms(15, || {
         black_box(model.condition(&[&prepared]).expect("encode"));
     });
-    let prepare = median_ms(15, || {
+    let prepare = timed_ms(15, || {
         black_box(model.prepare(&cloud(2048, 0), &mut rng).expect("prepare"));
     });
-    let ddpm = median_ms(7, || {
+    let ddpm = timed_ms(7, || {
         black_box(
             model
                 .sample_conditioned(&condition, 16, Sampler::Ancestral, &mut rng)
                 .expect("sample"),
         );
     });
-    let ddim = median_ms(15, || {
+    let ddim = timed_ms(15, || {
         black_box(
             model
                 .sample_conditioned(&condition, 16, Sampler::Ddim(20), &mut rng)
@@ -210,34 +221,44 @@ fn main() {
         );
     });
     let mut trainer = paper_trainer();
-    let step = median_ms(3, || {
+    let step = timed_ms(5, || {
         black_box(trainer.train_step().expect("step"));
     });
     println!("\n## Synthesis cost, paper network, {threads} thread(s)\n");
-    println!("| stage | ours, ms | PyTorch 2.15, ms | ratio |");
-    println!("|---|---:|---:|---:|");
-    let row = |name: &str, ours: f64, torch: Option<(f64, f64)>| match torch {
+    println!(
+        "| stage | ours, median ms | ours, fastest ms | PyTorch 2.15, ms | ratio (median) | ratio (fastest) |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|");
+    let ratio = |ours: f64, low: f64, high: f64| {
+        if low == high {
+            format!("{:.2}×", ours / low)
+        } else {
+            format!("{:.2}–{:.2}×", ours / high, ours / low)
+        }
+    };
+    let row = |name: &str, (median, fastest): (f64, f64), torch: Option<(f64, f64)>| match torch {
         Some((low, high)) => println!(
-            "| {name} | {ours:.1} | {} | {} |",
+            "| {name} | {median:.1} | {fastest:.1} | {} | {} | {} |",
             if low == high {
                 format!("{low:.0}")
             } else {
                 format!("{low:.0}–{high:.0}")
             },
-            if low == high {
-                format!("{:.2}×", ours / low)
-            } else {
-                format!("{:.2}–{:.2}×", ours / high, ours / low)
-            }
+            ratio(median, low, high),
+            ratio(fastest, low, high),
         ),
-        None => println!("| {name} | {ours:.1} | — | — |"),
+        None => println!("| {name} | {median:.1} | {fastest:.1} | — | — | — |"),
     };
     row("encoder, B = 1", encoder, Some((57.0, 57.0)));
     row("FPS + ball query (one cloud)", prepare, None);
     row("DDPM 200 steps × 16", ddpm, Some((150.0, 240.0)));
     row("DDIM 20 steps × 16", ddim, Some((70.0, 70.0)));
     row("AdamW step, batch 16", step, Some((2600.0, 2600.0)));
-    row("DDIM-20 + encoder (16)", ddim + encoder, None);
+    row(
+        "DDIM-20 + encoder (16)",
+        (ddim.0 + encoder.0, ddim.1 + encoder.1),
+        None,
+    );
     shipped_network(&mut rng);
 
     println!("\n## DDIM-20 against K candidates\n");
