@@ -4,7 +4,6 @@
 //! and the launcher only judges. `--scripted`: the launcher sends the analytic grasp of the
 //! simulator's object instead, and perception only reports what it sees.
 
-use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -21,6 +20,7 @@ use shm_schema::{
 
 use crate::config::{check_scene, StackConfig};
 use crate::record::RecorderChild;
+use crate::stack::{self, checked_model, RunDir, StackOptions};
 use crate::supervisor::Supervisor;
 use crate::trial::{Criterion, Judge};
 use crate::DemoArgs;
@@ -42,84 +42,6 @@ fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
         *switch = false;
     }
     Ok(())
-}
-
-/// The checkpoint the learned pipeline will run, checked now (its JSON read and validated)
-/// so that a missing or bad model stops the demo before any process starts.
-fn checked_model(args: &DemoArgs, config: &StackConfig) -> Result<PathBuf> {
-    let path = args
-        .model
-        .clone()
-        .or_else(|| config.inference.model.clone())
-        .unwrap_or_else(bdg_inference::serve::shipped_model_path);
-    bdg_inference::checkpoint::load_meta(&path).with_context(|| {
-        format!(
-            "model {}: the learned pipeline needs a checkpoint (give one with --model \
-             FILE.safetensors, or run `bdg demo --scripted`)",
-            path.display()
-        )
-    })?;
-    Ok(path)
-}
-
-/// The processes of the grasp pipeline besides bdg-sim and bdg-rt, with their arguments:
-/// bdg-perception alone (scripted, unless --no-perception), or bdg-perception and
-/// bdg-inference, or bdg-inference with perception inside (`[launch]
-/// inference_with_perception`). `configs`: the perception and the inference TOML.
-fn pipeline(
-    args: &DemoArgs,
-    config: &StackConfig,
-    model: Option<&Path>,
-    prefix: &str,
-    configs: [&Path; 2],
-) -> Vec<(&'static str, Vec<String>)> {
-    let [perception_config, inference_config] = configs;
-    let launch = &config.launch;
-    let mut perception_args = vec![
-        "--prefix".to_string(),
-        prefix.to_string(),
-        "--config".to_string(),
-        perception_config.display().to_string(),
-    ];
-    if let Some(core) = launch.perception_core {
-        perception_args.extend(["--core".to_string(), core.to_string()]);
-    }
-    let Some(model) = model else {
-        return if args.no_perception {
-            Vec::new()
-        } else {
-            vec![("bdg-perception", perception_args)]
-        };
-    };
-    let mut inference_args = vec![
-        "--prefix".to_string(),
-        prefix.to_string(),
-        "--config".to_string(),
-        inference_config.display().to_string(),
-        "--model".to_string(),
-        model.display().to_string(),
-    ];
-    if let Some(sampler) = &args.sampler {
-        inference_args.extend(["--sampler".to_string(), sampler.clone()]);
-    }
-    if let Some(core) = launch.inference_core {
-        inference_args.extend(["--core".to_string(), core.to_string()]);
-    }
-    if let Some(urdf) = &args.urdf {
-        inference_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
-    }
-    if launch.inference_with_perception {
-        inference_args.push("--perception".to_string());
-        if let Some(core) = launch.perception_core {
-            inference_args.extend(["--perception-core".to_string(), core.to_string()]);
-        }
-        vec![("bdg-inference", inference_args)]
-    } else {
-        vec![
-            ("bdg-perception", perception_args),
-            ("bdg-inference", inference_args),
-        ]
-    }
 }
 
 /// One trial. Exit code 0 on success, 1 on failure, 2 when the stack itself broke.
@@ -145,7 +67,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
                 .parse::<bdg_inference::Sampler>()
                 .context("bad --sampler")?;
         }
-        Some(checked_model(args, &config)?)
+        Some(checked_model(args.model.as_deref(), &config)?)
     };
     let pid = std::process::id();
     let prefix = args
@@ -154,20 +76,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         .unwrap_or_else(|| format!("bdg-demo-{pid}"));
     let names = ServiceNames::new(&prefix).context("bad --prefix")?;
 
-    let run_dir = std::env::temp_dir().join(format!("bdg-demo-{pid}"));
-    std::fs::create_dir_all(&run_dir)
-        .with_context(|| format!("cannot create {}", run_dir.display()))?;
-    let rt_config: PathBuf = run_dir.join("rt.toml");
-    std::fs::write(&rt_config, config.rt_toml()?)
-        .with_context(|| format!("cannot write {}", rt_config.display()))?;
-    // bdg-perception reads the same effective configuration, from the run directory.
-    let perception_config: PathBuf = run_dir.join("perception.toml");
-    std::fs::write(&perception_config, config.perception_toml()?)
-        .with_context(|| format!("cannot write {}", perception_config.display()))?;
-    // bdg-inference: [inference], and [perception] for the one-process shape.
-    let inference_config: PathBuf = run_dir.join("inference.toml");
-    std::fs::write(&inference_config, config.inference_toml()?)
-        .with_context(|| format!("cannot write {}", inference_config.display()))?;
+    let run_dir = RunDir::create(&format!("bdg-demo-{pid}"), &config)?;
 
     let interrupted = Arc::new(AtomicBool::new(false));
     {
@@ -188,7 +97,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     // The recorder first: its subscribers exist before anything of the stack publishes.
     let recorder = match &args.record {
         Some(out) => {
-            let stack_config = run_dir.join("stack.toml");
+            let stack_config = run_dir.path().join("stack.toml");
             std::fs::write(&stack_config, config.stack_toml()?)
                 .with_context(|| format!("cannot write {}", stack_config.display()))?;
             Some(RecorderChild::start(
@@ -204,54 +113,27 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     };
 
     let mut supervisor = Supervisor::default();
-    let mut sim_args = vec!["--prefix".to_string(), prefix.clone()];
-    let mut rt_args = vec![
-        "--prefix".to_string(),
-        prefix.clone(),
-        "--config".to_string(),
-        rt_config.display().to_string(),
-    ];
-    if let Some(core) = config.launch.sim_core {
-        sim_args.extend(["--core".to_string(), core.to_string()]);
-    }
-    if let Some(core) = config.launch.camera_core {
-        sim_args.extend(["--camera-core".to_string(), core.to_string()]);
-    }
-    if let Some(priority) = config.launch.sim_fifo_priority {
-        sim_args.extend(["--fifo-priority".to_string(), priority.to_string()]);
-    }
-    if let Some(core) = config.launch.rt_core {
-        rt_args.extend(["--core".to_string(), core.to_string()]);
-    }
-    if let Some(scene) = &args.scene {
-        sim_args.extend(["--scene".to_string(), scene.display().to_string()]);
-    }
-    if let Some(urdf) = &args.urdf {
-        rt_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
-    }
-    if args.lock_step {
-        sim_args.push("--lock-step".to_string());
-        rt_args.push("--lock-step".to_string());
-    }
     let mode = if args.lock_step {
         "lock-step"
     } else {
         "real time"
     };
     println!("bdg demo: configuration: {config_name}");
-    let pipeline = pipeline(
-        args,
-        &config,
-        model_path.as_deref(),
-        &prefix,
-        [&perception_config, &inference_config],
-    );
-    let mut processes = vec!["bdg-sim", "bdg-rt"];
-    processes.extend(pipeline.iter().map(|(name, _)| *name));
-    let last = processes.pop().unwrap_or("bdg-rt");
+    let options = StackOptions {
+        prefix: &prefix,
+        model: model_path.as_deref(),
+        sampler: args.sampler.as_deref(),
+        scene: args.scene.as_deref(),
+        urdf: args.urdf.as_deref(),
+        lock_step: args.lock_step,
+        no_perception: args.no_perception,
+    };
+    let processes = stack::processes(&config, &options, &run_dir);
+    let mut names: Vec<&str> = processes.iter().map(|(name, _)| *name).collect();
+    let last = names.pop().unwrap_or("bdg-rt");
     println!(
         "bdg demo: starting {} and {last} ({mode}, services under '{prefix}')",
-        processes.join(", ")
+        names.join(", ")
     );
     if config.launch.inference_with_perception && model_path.is_some() {
         println!(
@@ -264,9 +146,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
             path.display()
         );
     }
-    supervisor.spawn("bdg-sim", &sim_args)?;
-    supervisor.spawn("bdg-rt", &rt_args)?;
-    for (binary, binary_args) in &pipeline {
+    for (binary, binary_args) in &processes {
         supervisor.spawn(binary, binary_args)?;
     }
 
@@ -293,7 +173,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     supervisor.shutdown(Duration::from_secs(3));
     // After the stack: the recording holds everything it published.
     let recorded = recorder.map(RecorderChild::stop);
-    let _ = std::fs::remove_dir_all(&run_dir);
+    drop(run_dir);
     recorded.transpose()?;
     outcome
 }

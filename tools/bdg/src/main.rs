@@ -14,6 +14,7 @@ mod record;
 mod replay;
 mod show;
 mod show_png;
+mod stack;
 mod supervisor;
 mod train;
 mod train_plot;

@@ -1,0 +1,187 @@
+//! The stack's processes and their arguments, built once from a [`StackConfig`] and the
+//! demo's options: `bdg demo` and `bdg bench`'s frame → arm command row start exactly the
+//! same bdg-sim, bdg-rt, bdg-perception and bdg-inference.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use crate::config::StackConfig;
+
+/// What a launch varies beyond the configuration.
+#[derive(Debug, Clone, Copy)]
+pub struct StackOptions<'a> {
+    /// Service prefix of every process.
+    pub prefix: &'a str,
+    /// The learned pipeline's checkpoint; None: the scripted grasp (no bdg-inference).
+    pub model: Option<&'a Path>,
+    /// The learned pipeline's sampler (None: `[inference] sampler`).
+    pub sampler: Option<&'a str>,
+    /// Scene for the simulator (None: its built-in box).
+    pub scene: Option<&'a Path>,
+    /// Vendor URDF for bdg-rt and the ranking (None: the project's model).
+    pub urdf: Option<&'a Path>,
+    /// Simulator and executor in lock-step.
+    pub lock_step: bool,
+    /// Scripted only: no bdg-perception.
+    pub no_perception: bool,
+}
+
+/// The per-launch folder holding the TOML each process reads; removed on drop.
+#[derive(Debug)]
+pub struct RunDir {
+    path: PathBuf,
+    rt: PathBuf,
+    perception: PathBuf,
+    inference: PathBuf,
+}
+
+impl RunDir {
+    /// Create `$TMPDIR/{name}` and write bdg-rt's, bdg-perception's and bdg-inference's
+    /// configuration into it (the effective one: `--disable` and the launcher's overrides in).
+    pub fn create(name: &str, config: &StackConfig) -> Result<Self> {
+        let path = std::env::temp_dir().join(name);
+        std::fs::create_dir_all(&path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let write = |file: &str, text: String| -> Result<PathBuf> {
+            let file = path.join(file);
+            std::fs::write(&file, text)
+                .with_context(|| format!("cannot write {}", file.display()))?;
+            Ok(file)
+        };
+        Ok(RunDir {
+            rt: write("rt.toml", config.rt_toml()?)?,
+            perception: write("perception.toml", config.perception_toml()?)?,
+            inference: write("inference.toml", config.inference_toml()?)?,
+            path,
+        })
+    }
+
+    /// The folder.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for RunDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+/// Every process of the stack in start order (bdg-sim, bdg-rt, then the grasp pipeline), with
+/// its arguments.
+pub fn processes(
+    config: &StackConfig,
+    options: &StackOptions,
+    run_dir: &RunDir,
+) -> Vec<(&'static str, Vec<String>)> {
+    let launch = &config.launch;
+    let prefix = options.prefix.to_string();
+    let mut sim_args = vec!["--prefix".to_string(), prefix.clone()];
+    let mut rt_args = vec![
+        "--prefix".to_string(),
+        prefix,
+        "--config".to_string(),
+        run_dir.rt.display().to_string(),
+    ];
+    if let Some(core) = launch.sim_core {
+        sim_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    if let Some(core) = launch.camera_core {
+        sim_args.extend(["--camera-core".to_string(), core.to_string()]);
+    }
+    if let Some(priority) = launch.sim_fifo_priority {
+        sim_args.extend(["--fifo-priority".to_string(), priority.to_string()]);
+    }
+    if let Some(core) = launch.rt_core {
+        rt_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    if let Some(scene) = options.scene {
+        sim_args.extend(["--scene".to_string(), scene.display().to_string()]);
+    }
+    if let Some(urdf) = options.urdf {
+        rt_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
+    }
+    if options.lock_step {
+        sim_args.push("--lock-step".to_string());
+        rt_args.push("--lock-step".to_string());
+    }
+    let mut all = vec![("bdg-sim", sim_args), ("bdg-rt", rt_args)];
+    all.extend(pipeline(config, options, run_dir));
+    all
+}
+
+/// The processes of the grasp pipeline besides bdg-sim and bdg-rt: bdg-perception alone
+/// (scripted, unless `no_perception`), or bdg-perception and bdg-inference, or bdg-inference
+/// with perception inside (`[launch] inference_with_perception`).
+fn pipeline(
+    config: &StackConfig,
+    options: &StackOptions,
+    run_dir: &RunDir,
+) -> Vec<(&'static str, Vec<String>)> {
+    let launch = &config.launch;
+    let mut perception_args = vec![
+        "--prefix".to_string(),
+        options.prefix.to_string(),
+        "--config".to_string(),
+        run_dir.perception.display().to_string(),
+    ];
+    if let Some(core) = launch.perception_core {
+        perception_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    let Some(model) = options.model else {
+        return if options.no_perception {
+            Vec::new()
+        } else {
+            vec![("bdg-perception", perception_args)]
+        };
+    };
+    let mut inference_args = vec![
+        "--prefix".to_string(),
+        options.prefix.to_string(),
+        "--config".to_string(),
+        run_dir.inference.display().to_string(),
+        "--model".to_string(),
+        model.display().to_string(),
+    ];
+    if let Some(sampler) = options.sampler {
+        inference_args.extend(["--sampler".to_string(), sampler.to_string()]);
+    }
+    if let Some(core) = launch.inference_core {
+        inference_args.extend(["--core".to_string(), core.to_string()]);
+    }
+    if let Some(urdf) = options.urdf {
+        inference_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
+    }
+    if launch.inference_with_perception {
+        inference_args.push("--perception".to_string());
+        if let Some(core) = launch.perception_core {
+            inference_args.extend(["--perception-core".to_string(), core.to_string()]);
+        }
+        vec![("bdg-inference", inference_args)]
+    } else {
+        vec![
+            ("bdg-perception", perception_args),
+            ("bdg-inference", inference_args),
+        ]
+    }
+}
+
+/// The checkpoint the learned pipeline will run (`explicit`, else `[inference] model`, else
+/// the shipped one), checked now (its JSON read and validated) so that a missing or bad model
+/// stops the launch before any process starts.
+pub fn checked_model(explicit: Option<&Path>, config: &StackConfig) -> Result<PathBuf> {
+    let path = explicit
+        .map(Path::to_path_buf)
+        .or_else(|| config.inference.model.clone())
+        .unwrap_or_else(bdg_inference::serve::shipped_model_path);
+    bdg_inference::checkpoint::load_meta(&path).with_context(|| {
+        format!(
+            "model {}: the learned pipeline needs a checkpoint (give one with --model \
+             FILE.safetensors, or run `bdg demo --scripted`)",
+            path.display()
+        )
+    })?;
+    Ok(path)
+}
