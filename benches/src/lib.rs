@@ -12,7 +12,9 @@
 //! 3. [`cycle_cost`] and [`e2e`]: the executor's compute time per state, and state → command
 //!    through the real `bdg-rt` in lock-step;
 //! 4. [`demo_load`]: the real-time `bdg demo --scripted`, N runs on a machine loaded with busy
-//!    loops on every core and an fsync writer (success count, not latency).
+//!    loops on every core and an fsync writer (success count, not latency);
+//! 5. [`grasp_latency`]: camera frame → first arm command through the real learned pipeline,
+//!    both shapes, with the stage each process adds.
 //!
 //! The other process of a measurement is the bench binary itself, re-executed with a hidden
 //! subcommand that calls [`peer::peer_main`].
@@ -22,6 +24,7 @@ pub mod demo_load;
 pub mod e2e;
 pub mod environment;
 mod error;
+pub mod grasp_latency;
 pub mod ipc;
 pub mod lateness;
 pub mod peer;
@@ -33,11 +36,14 @@ pub mod samples;
 pub mod sched;
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
 
 pub use error::BenchError;
 pub use peer::{peer_main, PeerLauncher};
 
 use crate::environment::Environment;
+use crate::grasp_latency::{GraspLatencySettings, StackStarter};
 use crate::ipc::{IpcSettings, Variant};
 use crate::lateness::LatenessSettings;
 use crate::sched::Placement;
@@ -95,6 +101,10 @@ pub struct BenchConfig {
     pub bdg_record: Option<PathBuf>,
     /// Scenes those runs go through in turn (empty: the default box).
     pub demo_scenes: Vec<PathBuf>,
+    /// Measured frame → first arm command requests per pipeline shape (0: skipped).
+    pub grasp_runs: usize,
+    /// How to start the learned stack for them (None: the section fails, saying so).
+    pub grasp_stacks: Option<Arc<dyn StackStarter>>,
 }
 
 impl BenchConfig {
@@ -130,6 +140,8 @@ impl BenchConfig {
             bdg_sim: None,
             bdg_record: None,
             demo_scenes: Vec::new(),
+            grasp_runs: if quick { 2 } else { 20 },
+            grasp_stacks: None,
         }
     }
 }
@@ -145,6 +157,17 @@ impl BenchConfig {
             scenes: self.demo_scenes.clone(),
         }
     }
+
+    /// Section 5's settings; its logs and CSV go to `raw`.
+    pub fn grasp_settings(&self, raw: &std::path::Path) -> GraspLatencySettings {
+        GraspLatencySettings {
+            requests: self.grasp_runs,
+            work_dir: raw.to_path_buf(),
+            startup_timeout: Duration::from_secs(60),
+            set_timeout: Duration::from_secs(20),
+            executor_timeout: Duration::from_secs(5),
+        }
+    }
 }
 
 /// What [`run`] wrote.
@@ -156,6 +179,8 @@ pub struct Outputs {
     pub figures: Vec<PathBuf>,
     /// Measurements that failed (their sections in the report say why).
     pub failures: Vec<String>,
+    /// Section 5's table, for the terminal (None: not run).
+    pub grasp_table: Option<String>,
 }
 
 /// Take every measurement and write the report.
@@ -250,6 +275,15 @@ pub fn run(config: &BenchConfig) -> Result<Outputs, BenchError> {
         Err("not run".to_string())
     };
 
+    let grasp_settings = config.grasp_settings(&raw);
+    let grasp_latency = match (&config.grasp_stacks, grasp_settings.requests) {
+        (_, 0) => Err("not run".to_string()),
+        (None, _) => Err("no way to start the learned stack was given".to_string()),
+        (Some(stacks), _) => {
+            grasp_latency::measure(&grasp_settings, stacks.as_ref()).map_err(|e| e.to_string())
+        }
+    };
+
     let input = report::Input {
         config,
         environment: &environment,
@@ -260,6 +294,8 @@ pub fn run(config: &BenchConfig) -> Result<Outputs, BenchError> {
         e2e: e2e.as_ref(),
         demo_load: &demo_load,
         demo_settings: &demo_settings,
+        grasp_latency: &grasp_latency,
+        grasp_settings: &grasp_settings,
         steal_ms: steal.elapsed_ms(),
     };
     let figures = report::draw_figures(&input)?;
@@ -272,5 +308,6 @@ pub fn run(config: &BenchConfig) -> Result<Outputs, BenchError> {
         report: report_path,
         figures,
         failures: input.failures(),
+        grasp_table: grasp_latency.as_ref().ok().map(grasp_latency::table),
     })
 }

@@ -7,6 +7,7 @@ use crate::cycle_cost::CycleCost;
 use crate::demo_load::{self, DemoLoad, DemoLoadSettings};
 use crate::e2e::E2e;
 use crate::environment::Environment;
+use crate::grasp_latency::{self, GraspLatency, GraspLatencySettings};
 use crate::ipc::{IpcResult, Payload, Transport, Variant, WakeMode};
 use crate::lateness::{Lateness, LatenessRun, Tool};
 use crate::plot::{self, Panel, Series, BLUE_, GREEN_, ORANGE};
@@ -34,12 +35,16 @@ pub struct Input<'a> {
     pub demo_load: &'a Result<DemoLoad, String>,
     /// Section 4's settings.
     pub demo_settings: &'a DemoLoadSettings,
+    /// Section 5.
+    pub grasp_latency: &'a Result<GraspLatency, String>,
+    /// Section 5's settings.
+    pub grasp_settings: &'a GraspLatencySettings,
     /// Hypervisor steal time during the whole run, ms.
     pub steal_ms: Option<u64>,
 }
 
 /// Section headings, in order (the quick test checks each is present).
-pub const SECTIONS: [&str; 8] = [
+pub const SECTIONS: [&str; 9] = [
     "## Environment",
     "## 1. IPC one-way latency",
     "## 2. Executor loop lateness",
@@ -47,6 +52,7 @@ pub const SECTIONS: [&str; 8] = [
     "## 3. Cycle cost",
     "### 3b. End-to-end: JointState in, JointCommand out",
     "## 4. Real-time demo under load",
+    "## 5. Frame → first arm command (learned pipeline)",
     "## Reproduce",
 ];
 
@@ -73,6 +79,9 @@ impl Input<'_> {
         }
         if let Some(failure) = demo_load::failure(self.demo_load, self.demo_settings) {
             failures.push(format!("demo under load: {failure}"));
+        }
+        if let Some(failure) = grasp_latency::failure(self.grasp_latency, self.grasp_settings) {
+            failures.push(format!("frame → first arm command: {failure}"));
         }
         failures
     }
@@ -236,6 +245,11 @@ pub fn render(input: &Input) -> String {
         input.demo_load,
         input.demo_settings,
         SECTIONS[6],
+    ));
+    md.push_str(&grasp_latency::markdown(
+        input.grasp_latency,
+        input.grasp_settings,
+        SECTIONS[7],
     ));
     render_reproduce(input, &mut md);
     md
@@ -543,7 +557,7 @@ fn render_cycle_cost(input: &Input, md: &mut String) {
 }
 
 fn render_reproduce(input: &Input, md: &mut String) {
-    let _ = writeln!(md, "{}\n", SECTIONS[7]);
+    let _ = writeln!(md, "{}\n", SECTIONS[8]);
     let _ = writeln!(
         md,
         "```sh\ncargo build --release --workspace\n\
@@ -551,6 +565,7 @@ fn render_reproduce(input: &Input, md: &mut String) {
          sudo target/release/bdg bench --out target/bench-report   # root: SCHED_FIFO, mlockall\n\
          target/release/bdg bench --quick --out /tmp/bench-quick    # seconds, numbers not meaningful\n\
          sudo target/release/bdg bench --quick --demo-runs 20       # section 4 at length (≈ 5 min)\n\
+         sudo target/release/bdg bench --quick --grasp-runs 20      # section 5 at length (≈ 1 min)\n\
          cargo bench -p bdg_benches --bench executor                # criterion, per-state step cost\n```\n"
     );
     let _ = writeln!(

@@ -41,6 +41,16 @@ impl Summary {
     }
 }
 
+/// The nearest-rank `q` quantile of `values` (any order); None when empty.
+pub fn quantile(values: &[u64], q: f64) -> Option<u64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut sorted = values.to_vec();
+    sorted.sort_unstable();
+    Some(nearest_rank(&sorted, q))
+}
+
 /// The smallest value with at least a fraction `q` of the samples at or below it.
 fn nearest_rank(sorted: &[u64], q: f64) -> u64 {
     let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());

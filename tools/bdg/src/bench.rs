@@ -3,10 +3,12 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 use bdg_benches::{BenchConfig, PeerLauncher};
 
+use crate::bench_stack::DemoStacks;
 use crate::supervisor::binary_dir;
 
 /// Options of `bdg bench`.
@@ -59,6 +61,20 @@ pub struct BenchArgs {
     /// `tools/sim/scenes` with `--demo-runs 14`: each scene once under load.
     #[arg(long, value_name = "DIR")]
     pub demo_scenes: Option<PathBuf>,
+    /// Frame → first arm command requests per pipeline shape (two processes, and bdg-inference
+    /// --perception), each after a warm-up one: fresh frame, new grasp set, new plan (default
+    /// 20; quick 2; 0 skips the section).
+    #[arg(long, value_name = "N")]
+    pub grasp_runs: Option<usize>,
+    /// The learned pipeline's checkpoint for those requests (default: as `bdg demo`).
+    #[arg(long, value_name = "FILE.safetensors")]
+    pub grasp_model: Option<PathBuf>,
+    /// Their sampler, ddim-S or ddpm (default: `[inference] sampler`, DDIM-20).
+    #[arg(long, value_name = "S")]
+    pub grasp_sampler: Option<String>,
+    /// Their stack configuration (default: config/bdg.toml as shipped, built into bdg).
+    #[arg(long, value_name = "FILE")]
+    pub grasp_config: Option<PathBuf>,
 }
 
 /// Options of the hidden `bdg bench-peer`: a role and its key=value arguments.
@@ -129,6 +145,18 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
     if let Some(cycles) = args.record_cycles {
         config.record_cycles = cycles.max(1);
     }
+    if let Some(runs) = args.grasp_runs {
+        config.grasp_runs = runs;
+    }
+    if config.grasp_runs > 0 {
+        // Checked before anything is measured: a missing model is one line, not a late failure.
+        let stacks = DemoStacks::new(
+            args.grasp_config.as_deref(),
+            args.grasp_model.as_deref(),
+            args.grasp_sampler.clone(),
+        )?;
+        config.grasp_stacks = Some(Arc::new(stacks));
+    }
     let found = |name: &str| -> Result<Option<std::path::PathBuf>> {
         let path = binary_dir()?.join(name);
         Ok(path.is_file().then_some(path))
@@ -142,6 +170,12 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
         .join(" ");
 
     let outputs = bdg_benches::run(&config).context("the bench could not run")?;
+    if let Some(table) = &outputs.grasp_table {
+        println!(
+            "bdg bench: frame → first arm command (target ≤ {:.0} ms):\n{table}",
+            bdg_benches::grasp_latency::TARGET_MS
+        );
+    }
     println!("bdg bench: wrote {}", outputs.report.display());
     for figure in &outputs.figures {
         println!("bdg bench: wrote {}", figure.display());

@@ -5,6 +5,7 @@
 //! the simulator's ground truth.
 
 mod bench;
+mod bench_stack;
 mod config;
 mod dataset;
 mod dataset_generate;

@@ -17,6 +17,9 @@ struct Managed {
 #[derive(Default)]
 pub struct Supervisor {
     children: Vec<Managed>,
+    /// Where the children's stdout and stderr go (None: inherited); set only by the bench,
+    /// whose children then also start SCHED_OTHER on every core.
+    log: Option<std::fs::File>,
 }
 
 /// Directory holding the stack's binaries: the one `bdg` itself runs from.
@@ -28,6 +31,16 @@ pub fn binary_dir() -> Result<PathBuf> {
 }
 
 impl Supervisor {
+    /// The bench's supervisor: children write their output to `log` (kept in the report's raw
+    /// folder) and start SCHED_OTHER on every core, not on the core the bench's measuring
+    /// thread is pinned to (fork inherits it); each process places itself from there.
+    pub fn for_bench(log: std::fs::File) -> Self {
+        Supervisor {
+            children: Vec::new(),
+            log: Some(log),
+        }
+    }
+
     /// Start `binary` (a file next to `bdg`) with `args`.
     pub fn spawn(&mut self, binary: &str, args: &[String]) -> Result<()> {
         let path = binary_dir()?.join(binary);
@@ -37,8 +50,16 @@ impl Supervisor {
                 path.display()
             );
         }
-        let child = Command::new(&path)
-            .args(args)
+        let mut command = match &self.log {
+            Some(_) => bdg_benches::sched::plain_command(&path),
+            None => Command::new(&path),
+        };
+        command.args(args);
+        if let Some(log) = &self.log {
+            let clone = || log.try_clone().context("cannot share the log file");
+            command.stdout(clone()?).stderr(clone()?);
+        }
+        let child = command
             .spawn()
             .with_context(|| format!("cannot start {}", path.display()))?;
         self.children.push(Managed {

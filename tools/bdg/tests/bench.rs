@@ -1,20 +1,22 @@
 //! `bdg bench --quick` end to end: the peer processes, bdg-rt (when built), cyclictest (when
 //! installed: `apt-get install rt-tests`; `.ci/run` installs it and sets
-//! `BDG_REQUIRE_CYCLICTEST=1`, which makes its absence a failure), the report and both figures.
-//! Behaviour only: no latency figure is asserted (CI runs on a VM that stalls for tens of
-//! milliseconds).
+//! `BDG_REQUIRE_CYCLICTEST=1`, which makes its absence a failure), the learned stack's frame →
+//! first arm command in both shapes, the report and both figures. Behaviour only: no latency
+//! figure is asserted (CI runs on a VM that stalls for tens of milliseconds); the frame → arm
+//! command requests are checked for consistency from their raw stamps and seqs.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Section headings the report must carry, in order.
-const SECTIONS: [&str; 7] = [
+const SECTIONS: [&str; 8] = [
     "## Environment",
     "## 1. IPC one-way latency",
     "## 2. Executor loop lateness",
     "### 2b. Executor lateness while recording",
     "## 3. Cycle cost",
     "### 3b. End-to-end: JointState in, JointCommand out",
+    "## 5. Frame → first arm command (learned pipeline)",
     "## Reproduce",
 ];
 
@@ -154,9 +156,99 @@ fn quick_bench_writes_a_report_with_every_section_and_both_figures() {
         ratio.contains('×') && !ratio.contains('—'),
         "the recorder ratio has numbers: {ratio}"
     );
+    check_grasp_latency(&report, &out.join("raw/grasp-latency.csv"), &log);
     for figure in ["latency.png", "lateness.png"] {
         let bytes = std::fs::read(out.join(figure)).unwrap_or_else(|_| panic!("{figure} written"));
         assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{figure} is a PNG");
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// One CSV row of the frame → first arm command requests, by column name.
+struct Row<'a> {
+    names: &'a [&'a str],
+    cells: Vec<&'a str>,
+}
+
+impl Row<'_> {
+    fn text(&self, name: &str) -> &str {
+        let at = self
+            .names
+            .iter()
+            .position(|n| *n == name)
+            .unwrap_or_else(|| panic!("no column {name}"));
+        self.cells[at]
+    }
+
+    fn number(&self, name: &str) -> u64 {
+        self.text(name)
+            .parse()
+            .unwrap_or_else(|_| panic!("{name} = {:?} is not a number", self.text(name)))
+    }
+}
+
+/// Both shapes' rows are in the table with the target beside them, and every request the CSV
+/// lists is consistent: its stages are non-negative and add up to its total, the set names the
+/// cloud and the cloud the frame, the command is the first of the plan for that set, and each
+/// request is newer in every seq than the one before (no cached answer).
+fn check_grasp_latency(report: &str, csv: &std::path::Path, log: &str) {
+    for shape in ["two processes", "one process"] {
+        let line = report
+            .lines()
+            .find(|line| line.starts_with(&format!("| {shape} (")))
+            .unwrap_or_else(|| panic!("no {shape} row in section 5\n{report}"));
+        let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+        assert_eq!(cells[1], "2", "quick runs 2 requests per shape: {line}");
+        for (at, cell) in cells.iter().enumerate().take(9).skip(2) {
+            let ms: f64 = cell
+                .parse()
+                .unwrap_or_else(|_| panic!("cell {at} of {line} is a figure"));
+            assert!(ms >= 0.0, "cell {at} of {line} is negative");
+        }
+        assert!(cells[9].contains("150 ms"), "the target beside it: {line}");
+    }
+    let text = std::fs::read_to_string(csv).unwrap_or_else(|_| panic!("{csv:?} written\n{log}"));
+    let mut lines = text.lines();
+    let names: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let rows: Vec<Row> = lines
+        .map(|line| Row {
+            names: &names,
+            cells: line.split(',').collect(),
+        })
+        .collect();
+    for shape in ["two-processes", "one-process"] {
+        let rows: Vec<&Row> = rows.iter().filter(|r| r.text("shape") == shape).collect();
+        assert_eq!(rows.len(), 3, "{shape}: the warm-up and 2 requests\n{text}");
+        for (index, row) in rows.iter().enumerate() {
+            assert_eq!(row.number("request"), index as u64, "{shape}: in order");
+            let [capture, cloud, set, plan, command] =
+                ["capture_ns", "cloud_ns", "set_ns", "plan_ns", "command_ns"]
+                    .map(|n| row.number(n));
+            assert!(
+                capture <= cloud && cloud <= set && set <= plan && plan <= command,
+                "{shape} request {index}: stamps out of order\n{text}"
+            );
+            let stages = (cloud - capture) + (set - cloud) + (command - set);
+            assert!(stages <= command - capture, "stages exceed the total");
+            assert_eq!(row.number("set_cloud_seq"), row.number("cloud_seq"));
+            assert_eq!(row.number("cloud_frame_seq"), row.number("frame_seq"));
+            assert_eq!(row.number("goal_seq"), row.number("set_seq"));
+            // The plan is new (its first command follows the Idle hold) and the command
+            // measured is its first that moves an arm.
+            assert_eq!(row.text("plan_previous_state"), "Idle", "{shape} {index}");
+            assert!(row.number("command_seq") >= row.number("plan_command_seq"));
+            assert_eq!(row.text("command_state"), "Approach", "{shape} {index}");
+            let step: f64 = row.text("arm_step_rad").parse().expect("arm step");
+            assert!(step > 0.0, "{shape} request {index}: the arms did not move");
+            if index > 0 {
+                let before = rows[index - 1];
+                for seq in ["frame_seq", "cloud_seq", "set_seq", "command_seq"] {
+                    assert!(
+                        row.number(seq) > before.number(seq),
+                        "{shape} request {index}: {seq} not newer than the request before"
+                    );
+                }
+            }
+        }
+    }
 }

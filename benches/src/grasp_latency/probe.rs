@@ -1,0 +1,542 @@
+//! One shape's requests over the real ports: every frame, cloud, set, command and status is
+//! visited (none skipped), the abort / re-arm cycle between requests, and a timeout on every
+//! wait that names what did not arrive.
+
+use std::collections::VecDeque;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use shm_schema::ports::{open_node, PortError, Publisher, Subscriber};
+use shm_schema::{
+    source, ExecutorState, ExecutorStatus, GraspSet, GraspSetReason, Header, JointCommand,
+    ObjectCloud, OperatorCommand, OperatorCommandKind, RgbdFrame, ServiceNames, LEFT_ARM,
+    RIGHT_ARM,
+};
+
+use super::{plan_running, GraspLatencySettings, Sample, Shape, ShapeResult, StackStarter};
+use crate::peer::unique_tag;
+
+/// Frames and clouds kept to resolve a set's cloud and a cloud's frame (4 s at 15 Hz).
+const KEEP: usize = 64;
+/// How often the bench looks at its ports; it only reacts (abort, re-arm) at this pace, the
+/// figures come from the messages' stamps.
+const POLL: Duration = Duration::from_millis(2);
+/// Re-send Rearm this often while the executor stays in Fault (a refused Rearm is counted).
+const REARM_EVERY: Duration = Duration::from_millis(200);
+
+#[derive(Debug, Clone, Copy)]
+struct FrameSeen {
+    seq: u64,
+    index: u64,
+    stamp_ns: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct CloudSeen {
+    seq: u64,
+    frame_seq: u64,
+    stamp_ns: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct CommandSeen {
+    seq: u64,
+    stamp_ns: u64,
+    state: Option<ExecutorState>,
+    arms_rad: [f64; 14],
+}
+
+#[derive(Debug, Clone, Copy)]
+struct SetSeen {
+    seq: u64,
+    stamp_ns: u64,
+    cloud_seq: u64,
+    flagged: Option<GraspSetReason>,
+}
+
+#[derive(Debug, Clone)]
+struct StatusSeen {
+    stamp_ns: u64,
+    state: Option<ExecutorState>,
+    goal_seq: u64,
+    goal_candidate: u32,
+    rejected_goals: u64,
+    last_rejection: String,
+}
+
+/// A set waiting for its first arm command.
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    frame: FrameSeen,
+    cloud: CloudSeen,
+    set_seq: u64,
+    set_cloud_seq: u64,
+    set_ns: u64,
+    rejected_before: u64,
+    /// The plan's first command (its start point: seq, stamp) and the state of the one before
+    /// it, once bdg-rt has planned.
+    plan: Option<(u64, u64, Option<ExecutorState>)>,
+}
+
+/// What the bench waits for.
+#[derive(Debug, Clone, Copy)]
+enum Phase {
+    /// A grasp set from bdg-inference.
+    Set,
+    /// The first arm command of the plan for that set.
+    Command(Pending),
+    /// The executor in Fault after the Abort.
+    Fault,
+    /// The executor Idle after the Rearm.
+    Idle { rearm_sent: Instant },
+}
+
+struct Ports {
+    frames: Subscriber<RgbdFrame>,
+    clouds: Subscriber<ObjectCloud>,
+    sets: Subscriber<GraspSet>,
+    commands: Subscriber<JointCommand>,
+    statuses: Subscriber<ExecutorStatus>,
+    operator: Publisher<OperatorCommand>,
+    operator_seq: u64,
+}
+
+impl Ports {
+    fn send(&mut self, kind: OperatorCommandKind) -> Result<(), PortError> {
+        self.operator_seq += 1;
+        self.operator.publish(&OperatorCommand {
+            header: Header::now(self.operator_seq, source::LAUNCHER),
+            command: kind as u32,
+            reserved: 0,
+        })
+    }
+}
+
+/// What the ports delivered so far.
+#[derive(Default)]
+struct Seen {
+    frames: VecDeque<FrameSeen>,
+    clouds: VecDeque<CloudSeen>,
+    commands: VecDeque<CommandSeen>,
+    statuses: Vec<StatusSeen>,
+    sets: Vec<SetSeen>,
+    last_status: Option<StatusSeen>,
+}
+
+fn keep<T>(queue: &mut VecDeque<T>, item: T) {
+    if queue.len() == KEEP {
+        queue.pop_front();
+    }
+    queue.push_back(item);
+}
+
+impl Seen {
+    /// Visit every new message, downstream first: whatever a message names upstream was
+    /// published before it, so it is already there when its own port is drained.
+    fn drain(&mut self, ports: &Ports) -> Result<(), PortError> {
+        let Seen {
+            frames,
+            clouds,
+            commands,
+            statuses,
+            sets,
+            ..
+        } = self;
+        ports.statuses.for_each_new(|s| {
+            statuses.push(StatusSeen {
+                stamp_ns: s.header.stamp_ns,
+                state: ExecutorState::from_u32(s.state),
+                goal_seq: s.goal_seq,
+                goal_candidate: s.goal_candidate,
+                rejected_goals: s.rejected_goals,
+                last_rejection: s.last_rejection.to_string(),
+            })
+        })?;
+        ports.commands.for_each_new(|c| {
+            let mut arms_rad = [0.0; 14];
+            arms_rad[..7].copy_from_slice(&c.position_rad[LEFT_ARM]);
+            arms_rad[7..].copy_from_slice(&c.position_rad[RIGHT_ARM]);
+            keep(
+                commands,
+                CommandSeen {
+                    seq: c.header.seq,
+                    stamp_ns: c.header.stamp_ns,
+                    state: ExecutorState::from_u32(c.executor_state),
+                    arms_rad,
+                },
+            );
+        })?;
+        ports.sets.for_each_new(|set| {
+            if set.header.source == source::INFERENCE {
+                sets.push(SetSeen {
+                    seq: set.header.seq,
+                    stamp_ns: set.header.stamp_ns,
+                    cloud_seq: set.cloud_seq,
+                    flagged: set.flagged(),
+                });
+            }
+        })?;
+        ports.clouds.for_each_new(|c| {
+            keep(
+                clouds,
+                CloudSeen {
+                    seq: c.header.seq,
+                    frame_seq: c.frame_seq,
+                    stamp_ns: c.header.stamp_ns,
+                },
+            );
+        })?;
+        ports.frames.for_each_new(|f| {
+            keep(
+                frames,
+                FrameSeen {
+                    seq: f.header.seq,
+                    index: f.frame_index,
+                    stamp_ns: f.header.stamp_ns,
+                },
+            );
+        })?;
+        Ok(())
+    }
+
+    fn state_name(&self) -> &'static str {
+        match &self.last_status {
+            None => "no status yet",
+            Some(status) => status.state.map_or("unknown", ExecutorState::name),
+        }
+    }
+
+    /// The command sent in the cycle of `status` (the newest stamped at or before it: a cycle
+    /// publishes its command, then its status) and the one before it.
+    fn command_of(&self, status: &StatusSeen) -> Option<(CommandSeen, Option<CommandSeen>)> {
+        let at = self
+            .commands
+            .iter()
+            .rposition(|c| c.stamp_ns <= status.stamp_ns)?;
+        let before = at.checked_sub(1).map(|i| self.commands[i]);
+        Some((self.commands[at], before))
+    }
+}
+
+/// What one shape's measurement holds between polls.
+struct Probe {
+    phase: Phase,
+    /// When the current wait began.
+    since: Instant,
+    samples: Vec<Sample>,
+    refused: Vec<String>,
+}
+
+impl Probe {
+    fn wait(&mut self, phase: Phase) {
+        self.phase = phase;
+        self.since = Instant::now();
+    }
+
+    fn on_status(
+        &mut self,
+        status: &StatusSeen,
+        seen: &Seen,
+        ports: &mut Ports,
+    ) -> Result<(), String> {
+        let request = self.samples.len();
+        match self.phase {
+            Phase::Command(mut pending)
+                if status.goal_seq == pending.set_seq && plan_running(status.state) =>
+            {
+                let Some((command, before)) = seen.command_of(status) else {
+                    return Err(format!(
+                        "request {request}: bdg-rt runs set {} but the bench saw no command of \
+                         that cycle",
+                        pending.set_seq
+                    ));
+                };
+                let (plan_command_seq, plan_ns, plan_previous_state) = *pending
+                    .plan
+                    .get_or_insert((command.seq, command.stamp_ns, before.and_then(|b| b.state)));
+                let arm_step_rad = arm_step_rad(before.as_ref(), &command);
+                if arm_step_rad == 0.0 {
+                    // The plan's start point: the arms move from the next cycle on.
+                    self.phase = Phase::Command(pending);
+                    return Ok(());
+                }
+                let sample = Sample {
+                    request,
+                    frame_seq: pending.frame.seq,
+                    frame_index: pending.frame.index,
+                    capture_ns: pending.frame.stamp_ns,
+                    cloud_seq: pending.cloud.seq,
+                    cloud_frame_seq: pending.cloud.frame_seq,
+                    cloud_ns: pending.cloud.stamp_ns,
+                    set_seq: pending.set_seq,
+                    set_cloud_seq: pending.set_cloud_seq,
+                    set_ns: pending.set_ns,
+                    goal_seq: status.goal_seq,
+                    goal_candidate: status.goal_candidate,
+                    plan_command_seq,
+                    plan_previous_state,
+                    plan_ns,
+                    command_seq: command.seq,
+                    command_state: command.state,
+                    command_ns: command.stamp_ns,
+                    arm_step_rad,
+                };
+                sample.check(self.samples.last())?;
+                self.samples.push(sample);
+                ports
+                    .send(OperatorCommandKind::Abort)
+                    .map_err(|e| e.to_string())?;
+                self.wait(Phase::Fault);
+            }
+            Phase::Command(Pending {
+                set_seq,
+                plan: Some(_),
+                ..
+            }) => {
+                return Err(format!(
+                    "request {request}: the plan for set {set_seq} stopped before it moved the \
+                     arms (executor {}, running set {})",
+                    status.state.map_or("unknown", ExecutorState::name),
+                    status.goal_seq
+                ));
+            }
+            Phase::Command(pending)
+                if status.rejected_goals > pending.rejected_before
+                    && status.state == Some(ExecutorState::Idle) =>
+            {
+                self.refused.push(format!(
+                    "set {} refused by bdg-rt: {}",
+                    pending.set_seq, status.last_rejection
+                ));
+                self.wait(Phase::Set);
+            }
+            Phase::Fault if status.state == Some(ExecutorState::Fault) => {
+                ports
+                    .send(OperatorCommandKind::Rearm)
+                    .map_err(|e| e.to_string())?;
+                self.wait(Phase::Idle {
+                    rearm_sent: Instant::now(),
+                });
+            }
+            Phase::Idle { .. } if status.state == Some(ExecutorState::Idle) => {
+                self.wait(Phase::Set);
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn on_set(&mut self, set: &SetSeen, seen: &Seen) -> Result<(), String> {
+        let request = self.samples.len();
+        let Phase::Set = self.phase else {
+            // bdg-inference's gate serves only an Idle executor.
+            self.refused.push(format!(
+                "set {} arrived while the bench waited for the executor",
+                set.seq
+            ));
+            return Ok(());
+        };
+        if let Some(reason) = set.flagged {
+            self.refused.push(format!(
+                "set {} for cloud {} flagged by bdg-inference: {}",
+                set.seq,
+                set.cloud_seq,
+                reason.describe()
+            ));
+            self.wait(Phase::Set);
+            return Ok(());
+        }
+        let cloud = seen
+            .clouds
+            .iter()
+            .rev()
+            .find(|c| c.seq == set.cloud_seq)
+            .copied()
+            .ok_or_else(|| {
+                format!(
+                    "request {request}: set {} names cloud {}, which the bench never saw",
+                    set.seq, set.cloud_seq
+                )
+            })?;
+        let frame = seen
+            .frames
+            .iter()
+            .rev()
+            .find(|f| f.seq == cloud.frame_seq)
+            .copied()
+            .ok_or_else(|| {
+                format!(
+                    "request {request}: cloud {} names frame {}, which the bench never saw",
+                    cloud.seq, cloud.frame_seq
+                )
+            })?;
+        self.wait(Phase::Command(Pending {
+            frame,
+            cloud,
+            set_seq: set.seq,
+            set_cloud_seq: set.cloud_seq,
+            set_ns: set.stamp_ns,
+            rejected_before: seen.last_status.as_ref().map_or(0, |s| s.rejected_goals),
+            plan: None,
+        }));
+        Ok(())
+    }
+
+    /// An error naming what did not arrive when the current wait has run out; a re-sent
+    /// Rearm while the executor stays in Fault.
+    fn check_waits(
+        &mut self,
+        settings: &GraspLatencySettings,
+        seen: &Seen,
+        ports: &mut Ports,
+    ) -> Result<(), String> {
+        let (what, limit) = match self.phase {
+            Phase::Set if self.samples.is_empty() => (
+                "no GraspSet came from bdg-inference after the start".to_string(),
+                settings.startup_timeout,
+            ),
+            Phase::Set => (
+                "no GraspSet came from bdg-inference after the re-arm".to_string(),
+                settings.set_timeout,
+            ),
+            Phase::Command(pending) => (
+                format!(
+                    "bdg-rt sent no arm command for grasp set {}",
+                    pending.set_seq
+                ),
+                settings.executor_timeout,
+            ),
+            Phase::Fault => (
+                "bdg-rt did not enter Fault after the Abort".to_string(),
+                settings.executor_timeout,
+            ),
+            Phase::Idle { rearm_sent } => {
+                if rearm_sent.elapsed() > REARM_EVERY {
+                    ports
+                        .send(OperatorCommandKind::Rearm)
+                        .map_err(|e| e.to_string())?;
+                    self.phase = Phase::Idle {
+                        rearm_sent: Instant::now(),
+                    };
+                }
+                (
+                    "bdg-rt did not return to Idle after the Rearm".to_string(),
+                    settings.executor_timeout,
+                )
+            }
+        };
+        if self.since.elapsed() > limit {
+            return Err(format!(
+                "request {}: {what} within {:.0} s (executor {}; {} frames, {} clouds seen)",
+                self.samples.len(),
+                limit.as_secs_f64(),
+                seen.state_name(),
+                seen.frames.len(),
+                seen.clouds.len()
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest arm joint change from `before` to `command`, rad (NaN without a command before).
+fn arm_step_rad(before: Option<&CommandSeen>, command: &CommandSeen) -> f64 {
+    before.map_or(f64::NAN, |b| {
+        b.arms_rad
+            .iter()
+            .zip(command.arms_rad)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    })
+}
+
+/// A status or a set, to be handled in the order of their stamps.
+enum Event {
+    Status(StatusSeen),
+    Set(SetSeen),
+}
+
+/// Start `shape`'s stack, take the warm-up and `settings.requests` requests, stop it.
+pub(super) fn run_shape(
+    shape: Shape,
+    settings: &GraspLatencySettings,
+    starter: &dyn StackStarter,
+    log: &Path,
+) -> Result<ShapeResult, String> {
+    let prefix = unique_tag("latency");
+    let names = ServiceNames::new(&prefix).map_err(|e| format!("bad prefix: {e}"))?;
+    // The bench's ports exist before the stack publishes anything.
+    let node = open_node(&format!("{prefix}-probe")).map_err(|e| e.to_string())?;
+    let port_error = |e: PortError| e.to_string();
+    let mut ports = Ports {
+        frames: Subscriber::for_topic(&node, &names).map_err(port_error)?,
+        clouds: Subscriber::for_topic(&node, &names).map_err(port_error)?,
+        sets: Subscriber::for_topic(&node, &names).map_err(port_error)?,
+        commands: Subscriber::for_topic(&node, &names).map_err(port_error)?,
+        statuses: Subscriber::for_topic(&node, &names).map_err(port_error)?,
+        operator: Publisher::for_topic(&node, &names).map_err(port_error)?,
+        operator_seq: 0,
+    };
+    let mut stack = starter.start(shape, &prefix, log)?;
+    let in_log = |what: String| format!("{what} (the stack's output: {})", log.display());
+
+    let mut seen = Seen::default();
+    let mut probe = Probe {
+        phase: Phase::Set,
+        since: Instant::now(),
+        samples: Vec::new(),
+        refused: Vec::new(),
+    };
+    let wanted = settings.requests + 1;
+    let most_refusals = 2 * wanted + 5;
+    while probe.samples.len() < wanted {
+        if let Some(exited) = stack.exited() {
+            return Err(in_log(exited));
+        }
+        seen.drain(&ports).map_err(port_error)?;
+        let mut events: Vec<(u64, Event)> = std::mem::take(&mut seen.statuses)
+            .into_iter()
+            .map(|s| (s.stamp_ns, Event::Status(s)))
+            .chain(
+                std::mem::take(&mut seen.sets)
+                    .into_iter()
+                    .map(|s| (s.stamp_ns, Event::Set(s))),
+            )
+            .collect();
+        // A set and the status of the cycle that took it may arrive in one drain.
+        events.sort_by_key(|(stamp_ns, _)| *stamp_ns);
+        for (_, event) in events {
+            match event {
+                Event::Status(status) => {
+                    probe
+                        .on_status(&status, &seen, &mut ports)
+                        .map_err(in_log)?;
+                    seen.last_status = Some(status);
+                }
+                Event::Set(set) => probe.on_set(&set, &seen).map_err(in_log)?,
+            }
+        }
+        if probe.refused.len() > most_refusals {
+            return Err(in_log(format!(
+                "{} sets gave no arm command; the last: {}",
+                probe.refused.len(),
+                probe.refused.last().map_or("", String::as_str)
+            )));
+        }
+        probe
+            .check_waits(settings, &seen, &mut ports)
+            .map_err(in_log)?;
+        std::thread::sleep(POLL);
+    }
+    drop(stack);
+    let mut samples = probe.samples.into_iter();
+    let warmup = samples
+        .next()
+        .ok_or_else(|| "no request was measured".to_string())?;
+    Ok(ShapeResult {
+        warmup,
+        samples: samples.collect(),
+        refused: probe.refused,
+        log: log.to_path_buf(),
+    })
+}
