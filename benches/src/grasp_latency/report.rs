@@ -147,6 +147,16 @@ pub fn markdown(
     md.push('\n');
     for (shape, outcome) in &result.shapes {
         if let Ok(shape_result) = outcome {
+            let drift_rad: f64 = std::iter::once(&shape_result.warmup)
+                .chain(&shape_result.samples)
+                .map(|s| s.arm_step_rad)
+                .sum();
+            let _ = writeln!(
+                md,
+                "- {}: the arms' start drifted at most {drift_rad:.3} rad on any joint over the \
+                 run (the sum of each request's largest arm step)",
+                shape.name()
+            );
             if !shape_result.refused.is_empty() {
                 let _ = writeln!(
                     md,
