@@ -270,7 +270,8 @@ pub struct ShapeResult {
     pub warmup: Sample,
     /// The measured requests, in order.
     pub samples: Vec<Sample>,
-    /// Sets that gave no arm command (flagged by bdg-inference, or refused by bdg-rt), why.
+    /// Sets not counted, why: flagged by bdg-inference, refused by bdg-rt, or a message of
+    /// theirs lost by the bench's own subscriber.
     pub refused: Vec<String>,
     /// The stack's output.
     pub log: PathBuf,

@@ -67,8 +67,10 @@ struct StatusSeen {
 /// A set waiting for its first arm command.
 #[derive(Debug, Clone, Copy)]
 struct Pending {
-    frame: FrameSeen,
-    cloud: CloudSeen,
+    /// The set's cloud and that cloud's frame; or which of them the bench's own subscriber lost
+    /// (a stall of the bench longer than the port's buffer): the request is still aborted and
+    /// re-armed, but not counted.
+    upstream: Result<(FrameSeen, CloudSeen), Lost>,
     set_seq: u64,
     set_cloud_seq: u64,
     set_ns: u64,
@@ -76,6 +78,22 @@ struct Pending {
     /// The plan's first command (its start point: seq, stamp) and the state of the one before
     /// it, once bdg-rt has planned.
     plan: Option<(u64, u64, Option<ExecutorState>)>,
+}
+
+/// What the bench's subscriber did not see of a request.
+#[derive(Debug, Clone, Copy)]
+enum Lost {
+    Cloud(u64),
+    Frame(u64),
+}
+
+impl std::fmt::Display for Lost {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Lost::Cloud(seq) => write!(f, "cloud {seq}"),
+            Lost::Frame(seq) => write!(f, "frame {seq}"),
+        }
+    }
 }
 
 /// What the bench waits for.
@@ -260,14 +278,29 @@ impl Probe {
                     self.phase = Phase::Command(pending);
                     return Ok(());
                 }
+                let (frame, cloud) = match pending.upstream {
+                    Ok(upstream) => upstream,
+                    Err(lost) => {
+                        self.refused.push(format!(
+                            "set {} not counted: the bench's subscriber lost its {lost} (a \
+                             stall of the bench)",
+                            pending.set_seq
+                        ));
+                        ports
+                            .send(OperatorCommandKind::Abort)
+                            .map_err(|e| e.to_string())?;
+                        self.wait(Phase::Fault);
+                        return Ok(());
+                    }
+                };
                 let sample = Sample {
                     request,
-                    frame_seq: pending.frame.seq,
-                    frame_index: pending.frame.index,
-                    capture_ns: pending.frame.stamp_ns,
-                    cloud_seq: pending.cloud.seq,
-                    cloud_frame_seq: pending.cloud.frame_seq,
-                    cloud_ns: pending.cloud.stamp_ns,
+                    frame_seq: frame.seq,
+                    frame_index: frame.index,
+                    capture_ns: frame.stamp_ns,
+                    cloud_seq: cloud.seq,
+                    cloud_frame_seq: cloud.frame_seq,
+                    cloud_ns: cloud.stamp_ns,
                     set_seq: pending.set_seq,
                     set_cloud_seq: pending.set_cloud_seq,
                     set_ns: pending.set_ns,
@@ -327,7 +360,6 @@ impl Probe {
     }
 
     fn on_set(&mut self, set: &SetSeen, seen: &Seen) -> Result<(), String> {
-        let request = self.samples.len();
         let Phase::Set = self.phase else {
             // bdg-inference's gate serves only an Idle executor.
             self.refused.push(format!(
@@ -346,33 +378,23 @@ impl Probe {
             self.wait(Phase::Set);
             return Ok(());
         }
-        let cloud = seen
+        let upstream = seen
             .clouds
             .iter()
             .rev()
             .find(|c| c.seq == set.cloud_seq)
             .copied()
-            .ok_or_else(|| {
-                format!(
-                    "request {request}: set {} names cloud {}, which the bench never saw",
-                    set.seq, set.cloud_seq
-                )
-            })?;
-        let frame = seen
-            .frames
-            .iter()
-            .rev()
-            .find(|f| f.seq == cloud.frame_seq)
-            .copied()
-            .ok_or_else(|| {
-                format!(
-                    "request {request}: cloud {} names frame {}, which the bench never saw",
-                    cloud.seq, cloud.frame_seq
-                )
-            })?;
+            .ok_or(Lost::Cloud(set.cloud_seq))
+            .and_then(|cloud| {
+                seen.frames
+                    .iter()
+                    .rev()
+                    .find(|f| f.seq == cloud.frame_seq)
+                    .map(|frame| (*frame, cloud))
+                    .ok_or(Lost::Frame(cloud.frame_seq))
+            });
         self.wait(Phase::Command(Pending {
-            frame,
-            cloud,
+            upstream,
             set_seq: set.seq,
             set_cloud_seq: set.cloud_seq,
             set_ns: set.stamp_ns,

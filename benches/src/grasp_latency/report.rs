@@ -160,7 +160,7 @@ pub fn markdown(
             if !shape_result.refused.is_empty() {
                 let _ = writeln!(
                     md,
-                    "- {}: {} sets gave no arm command and were not counted: {}",
+                    "- {}: {} sets were not counted: {}",
                     shape.name(),
                     shape_result.refused.len(),
                     shape_result.refused.join("; ")
