@@ -5,6 +5,7 @@
 //! the simulator's ground truth.
 
 mod bench;
+mod bench_stack;
 mod config;
 mod dataset;
 mod dataset_generate;
@@ -14,6 +15,7 @@ mod record;
 mod replay;
 mod show;
 mod show_png;
+mod stack;
 mod supervisor;
 mod train;
 mod train_plot;
