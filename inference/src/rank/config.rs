@@ -15,6 +15,15 @@ pub struct RankConfig {
     /// The executor's pregrasp back-off along each palm normal, m
     /// (`ExecutorConfig::pregrasp_backoff_m`, 0.08 as shipped).
     pub pregrasp_backoff_m: f64,
+    /// The executor's lift height, m (`ExecutorConfig::lift_height_m`, 0.10 as shipped): each
+    /// arm must be able to follow the squeeze and then this lift from the goal.
+    pub lift_height_m: f64,
+    /// How far past the first contact the squeeze drives each palm's command before it counts
+    /// as blocked, m (`GraspRules::squeeze_depth_m`: measured 2–4 cm, 5 cm allowed).
+    pub squeeze_depth_m: f64,
+    /// The executor's squeeze travel, m (`ExecutorConfig::squeeze_max_travel_m`): a hand that
+    /// meets nothing squeezes this far.
+    pub squeeze_max_travel_m: f64,
     /// Least −(n_left · n_right): the palm normals must be this close to opposed (0.5: within
     /// 60°).
     pub min_opposition_cos: f64,
@@ -50,12 +59,21 @@ pub struct RankConfig {
     pub clearance_weight_per_m: f64,
     /// Hand clearance beyond which more scores nothing, m.
     pub clearance_cap_m: f64,
+    /// Score per metre the worse palm is still off the surface when its hand first meets the
+    /// object along the squeeze (subtracted): a palm held off by a curled finger or the thumb,
+    /// or touching with one edge, grips by a few small contacts that slide in the lift.
+    pub palm_gap_weight_per_m: f64,
+    /// Palm gap beyond which more costs nothing (a palm that misses the object counts this), m.
+    pub palm_gap_cap_m: f64,
 }
 
 impl Default for RankConfig {
     fn default() -> Self {
         RankConfig {
             pregrasp_backoff_m: 0.08,
+            lift_height_m: 0.10,
+            squeeze_depth_m: 0.05,
+            squeeze_max_travel_m: 0.15,
             min_opposition_cos: 0.5,
             min_facing_cos: 0.5,
             max_surface_distance_m: 0.15,
@@ -69,6 +87,8 @@ impl Default for RankConfig {
             margin_cap_rad: 0.2,
             clearance_weight_per_m: 4.0,
             clearance_cap_m: 0.05,
+            palm_gap_weight_per_m: 20.0,
+            palm_gap_cap_m: 0.1,
         }
     }
 }
@@ -78,6 +98,9 @@ impl RankConfig {
     pub fn validate(&self) -> Result<(), InferenceError> {
         let named = [
             ("pregrasp_backoff_m", self.pregrasp_backoff_m, 0.0, 1.0),
+            ("lift_height_m", self.lift_height_m, 0.0, 1.0),
+            ("squeeze_depth_m", self.squeeze_depth_m, 0.0, 1.0),
+            ("squeeze_max_travel_m", self.squeeze_max_travel_m, 0.0, 1.0),
             ("min_opposition_cos", self.min_opposition_cos, -1.0, 1.0),
             ("min_facing_cos", self.min_facing_cos, -1.0, 1.0),
             (
@@ -105,6 +128,13 @@ impl RankConfig {
                 1e3,
             ),
             ("clearance_cap_m", self.clearance_cap_m, 0.0, 1.0),
+            (
+                "palm_gap_weight_per_m",
+                self.palm_gap_weight_per_m,
+                0.0,
+                1e3,
+            ),
+            ("palm_gap_cap_m", self.palm_gap_cap_m, 0.0, 1.0),
         ];
         for (name, value, low, high) in named {
             // NaN fails both comparisons.

@@ -24,7 +24,9 @@
 //! candidate, a brute-force nearest point over the cloud, one FK of the hands).
 
 mod config;
+mod contact;
 mod hands;
+mod track;
 
 use bdg_model::grasp::ObjectGeometry;
 use bdg_model::{arm_q, IkError, IkParams, RobotModel};
@@ -42,6 +44,10 @@ use hands::{hand_corners, HandCorner};
 /// below it does not count.
 pub const TABLE_QUANTILE: f64 = 0.02;
 
+/// How far along the squeeze the hand's contact with the object is looked for, m (twice the
+/// executor's squeeze travel).
+const SQUEEZE_TRACE_M: f64 = 0.3;
+
 /// What the ranking measured of one candidate, per side `[left, right]` where it is per palm.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RankTerms {
@@ -58,12 +64,27 @@ pub struct RankTerms {
     pub palm_clearance_m: [f64; 2],
     /// The lowest corner of each hand's collision boxes above the table, m.
     pub hand_clearance_m: [f64; 2],
+    /// Whether each arm can track the executor's squeeze (to the first contact and
+    /// [`RankConfig::squeeze_depth_m`] past it) and then its lift
+    /// ([`RankConfig::lift_height_m`]) from the goal, inside the joint limits.
+    pub lift_tracked: [bool; 2],
+    /// Where that path was lost: the remaining IK error, m, and how far along it, m (0 when
+    /// tracked).
+    pub lift_untracked_at_m: [(f64, f64); 2],
     /// Whether each arm's pregrasp IK converged (as the executor's would).
     pub pregrasp_solved: [bool; 2],
     /// Each pregrasp IK's remaining palm position error, m.
     pub pregrasp_residual_m: [f64; 2],
     /// Each pregrasp IK's remaining palm orientation error, rad.
     pub pregrasp_residual_rad: [f64; 2],
+    /// How far each hand moves along the executor's squeeze (toward the palms' midpoint)
+    /// before its first part — palm, finger, thumb — meets the object's solid seen in the
+    /// cloud, m (infinite: it never does).
+    pub squeeze_contact_m: [f64; 2],
+    /// How far each palm origin still is from the surface, along the squeeze, when that first
+    /// contact is made, m (0: the palm itself meets it; infinite: the palm passes beside or
+    /// over the object).
+    pub palm_gap_at_contact_m: [f64; 2],
     /// Smallest distance of any arm joint to its limits, rad.
     pub joint_margin_rad: f64,
     /// Values the sampler clipped to the joint limits.
@@ -103,6 +124,8 @@ struct CloudContext<'c> {
     points: &'c [[f32; 3]],
     centroid: Vector3<f64>,
     table_z_m: f64,
+    /// The object's solid as the cloud shows it (None: too few or degenerate points).
+    geometry: Option<ObjectGeometry>,
 }
 
 /// The `fraction` quantile of `values` (sorted in place).
@@ -174,22 +197,22 @@ impl<'a> Ranker<'a> {
             centroid += Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         }
         centroid /= cloud.len() as f64;
-        let table_z_m = match self.config.table_z_m {
-            Some(z) => z,
+        let geometry = ObjectGeometry::from_cloud(cloud).ok();
+        let table_z_m = match (self.config.table_z_m, &geometry) {
+            (Some(z), _) => z,
             // The model crate's one reading of a cloud's support: the object stands on the
             // table. A ball's lowest visible point is well above it; its sphere's bottom is not.
-            None => match ObjectGeometry::from_cloud(cloud) {
-                Ok(geometry) => geometry.support_z_m,
-                Err(_) => {
-                    let mut heights: Vec<f64> = cloud.iter().map(|p| p[2] as f64).collect();
-                    quantile(&mut heights, TABLE_QUANTILE)
-                }
-            },
+            (None, Some(geometry)) => geometry.support_z_m,
+            (None, None) => {
+                let mut heights: Vec<f64> = cloud.iter().map(|p| p[2] as f64).collect();
+                quantile(&mut heights, TABLE_QUANTILE)
+            }
         };
         Ok(CloudContext {
             points: cloud,
             centroid,
             table_z_m,
+            geometry,
         })
     }
 
@@ -203,6 +226,10 @@ impl<'a> Ranker<'a> {
             surface_ahead_m: [0.0; 2],
             palm_clearance_m: [0.0; 2],
             hand_clearance_m: [0.0; 2],
+            squeeze_contact_m: [f64::INFINITY; 2],
+            palm_gap_at_contact_m: [f64::INFINITY; 2],
+            lift_tracked: [false; 2],
+            lift_untracked_at_m: [(0.0, 0.0); 2],
             pregrasp_solved: [false; 2],
             pregrasp_residual_m: [f64::INFINITY; 2],
             pregrasp_residual_rad: [f64::INFINITY; 2],
@@ -210,6 +237,7 @@ impl<'a> Ranker<'a> {
             clipped: sample.clipped,
         };
         let mut normals = [Vector3::zeros(); 2];
+        let mut palms = [Vector3::zeros(); 2];
         let params = IkParams::pregrasp();
         for side in Side::BOTH {
             let s = side.index();
@@ -219,6 +247,7 @@ impl<'a> Ranker<'a> {
             let position = palm.translation.vector;
             let normal = palm.rotation * Vector3::z();
             normals[s] = normal;
+            palms[s] = position;
             let to_centroid = cloud.centroid - position;
             terms.facing_cos[s] = match to_centroid.try_normalize(1e-9) {
                 Some(direction) => normal.dot(&direction),
@@ -249,13 +278,56 @@ impl<'a> Ranker<'a> {
         }
         terms.palms_opposed_cos = -normals[0].dot(&normals[1]);
         let poses = self.model.all_link_poses(&RobotModel::joint_map_26(q));
+        let midpoint = 0.5 * (palms[0] + palms[1]);
         for side in Side::BOTH {
             let s = side.index();
-            let lowest = self.hands[s]
+            let corners: Vec<Vector3<f64>> = self.hands[s]
                 .iter()
-                .filter_map(|c| poses.get(&c.link).map(|pose| (pose * c.corner_in_link).z))
+                .filter_map(|c| {
+                    poses
+                        .get(&c.link)
+                        .map(|pose| (pose * c.corner_in_link).coords)
+                })
+                .collect();
+            let lowest = corners
+                .iter()
+                .map(|corner| corner.z)
                 .fold(terms.palm_clearance_m[s] + cloud.table_z_m, f64::min);
             terms.hand_clearance_m[s] = lowest - cloud.table_z_m;
+            // The executor squeezes toward the midpoint; with the palms on one spot, along
+            // the palm normal.
+            let direction = (midpoint - palms[s])
+                .try_normalize(1e-6)
+                .unwrap_or(normals[s]);
+            if let Some(geometry) = &cloud.geometry {
+                let travel = |from: &Vector3<f64>| {
+                    contact::travel_to_surface_m(geometry, from, &direction, SQUEEZE_TRACE_M)
+                };
+                let palm = travel(&palms[s]);
+                let first = corners
+                    .iter()
+                    .filter_map(&travel)
+                    .fold(palm.unwrap_or(f64::INFINITY), f64::min);
+                terms.squeeze_contact_m[s] = first;
+                terms.palm_gap_at_contact_m[s] = palm.map_or(f64::INFINITY, |p| p - first);
+            }
+            // A hand that meets nothing squeezes through the executor's whole travel.
+            let squeeze_m = terms.squeeze_contact_m[s].min(self.config.squeeze_max_travel_m)
+                + self.config.squeeze_depth_m;
+            let arm = self.model.arm(side);
+            let q_arm = arm_q(side, q);
+            let palm = arm.palm_pose(&q_arm);
+            match track::track_squeeze_and_lift(
+                arm,
+                &q_arm,
+                &palm,
+                &direction,
+                squeeze_m,
+                self.config.lift_height_m,
+            ) {
+                Ok(()) => terms.lift_tracked[s] = true,
+                Err(lost) => terms.lift_untracked_at_m[s] = (lost.position_error_m, lost.at_m),
+            }
         }
         terms
     }
@@ -276,6 +348,21 @@ impl<'a> Ranker<'a> {
                     terms.pregrasp_residual_rad[s],
                     params.position_tolerance_m,
                     params.orientation_tolerance_rad
+                ));
+            }
+        }
+        for side in Side::BOTH {
+            let s = side.index();
+            if !terms.lift_tracked[s] {
+                let (error_m, at_m) = terms.lift_untracked_at_m[s];
+                return Some(format!(
+                    "the {} arm cannot follow the squeeze and the {:.3} m lift inside its joint \
+                     limits: lost {:.3} m along the path with {:.4} m left (tolerance {:.4} m)",
+                    side_name(side),
+                    c.lift_height_m,
+                    at_m,
+                    error_m,
+                    params.position_tolerance_m
                 ));
             }
         }
@@ -350,7 +437,13 @@ impl<'a> Ranker<'a> {
         let clearance = terms.hand_clearance_m[0]
             .min(terms.hand_clearance_m[1])
             .clamp(0.0, c.clearance_cap_m);
-        terms.palms_opposed_cos + facing - c.surface_weight_per_m * surface
+        // The worse palm decides the grip; one that meets nothing is as bad as the cap.
+        let palm_gap = terms.palm_gap_at_contact_m[0]
+            .max(terms.palm_gap_at_contact_m[1])
+            .clamp(0.0, c.palm_gap_cap_m);
+        terms.palms_opposed_cos + facing
+            - c.surface_weight_per_m * surface
+            - c.palm_gap_weight_per_m * palm_gap
             + c.margin_weight_per_rad * terms.joint_margin_rad.clamp(0.0, c.margin_cap_rad)
             + c.clearance_weight_per_m * clearance
     }

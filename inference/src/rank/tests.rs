@@ -312,3 +312,79 @@ fn an_empty_or_non_finite_cloud_rejects_everything_and_a_bad_config_is_refused()
     };
     assert!(Ranker::new(&model, bad).is_err());
 }
+
+/// The sampled goal bdg-inference ranked first on the held-out storage box's camera cloud
+/// (30 × 40 × 25 cm at (0.455, −0.028) m, yaw 15.3°): its left wrist sits on its yaw limit and
+/// the executor's lift, which holds the palm's orientation, needs the wrist roll past its own
+/// limit — in the demo the Lift stage timed out with the box 6 cm up.
+const STORAGE_BOX_UNLIFTABLE: [f64; DOF] = [
+    -1.6257618333322323,
+    0.7846879426748421,
+    -2.0223232304734546,
+    -0.3455432340763149,
+    -2.785201155331026,
+    -0.4625,
+    1.27,
+    -1.4558477585702614,
+    -0.8782642631019788,
+    1.7827437671265534,
+    0.23631998443178814,
+    2.204762188950903,
+    0.4338087956310828,
+    -0.5829719266089489,
+    0.010295980468219779,
+    0.033619754988174905,
+    0.034450713949558065,
+    0.05948658981149518,
+    0.11739088898029618,
+    0.0,
+    0.156006558683844,
+    0.13064067566174828,
+    0.1030803443532749,
+    0.1116073673578109,
+    0.1984479047684079,
+    7.284346476292685e-5,
+];
+
+/// [`box_cloud`] turned by `yaw_rad` about the box's axis and moved so that axis is at `xy`.
+fn box_cloud_at(xy: [f32; 2], yaw_rad: f32) -> Vec<[f32; 3]> {
+    let (sin, cos) = yaw_rad.sin_cos();
+    box_cloud()
+        .into_iter()
+        .map(|[x, y, z]| {
+            let (dx, dy) = (x - 0.45, y);
+            [xy[0] + cos * dx - sin * dy, xy[1] + sin * dx + cos * dy, z]
+        })
+        .collect()
+}
+
+#[test]
+fn a_goal_whose_lift_cannot_be_tracked_inside_the_joint_limits_is_rejected() {
+    let model = model();
+    let cloud = box_cloud_at([0.4555, -0.0279], 0.2676);
+    let ranked = rank(
+        &model,
+        &cloud,
+        &[sample(STORAGE_BOX_UNLIFTABLE)],
+        &RankConfig::default(),
+    )
+    .expect("default config");
+    let terms = ranked[0].terms.expect("measured");
+    assert!(
+        terms.pregrasp_solved[0] && terms.pregrasp_solved[1],
+        "{terms:?}"
+    );
+    assert!(!terms.lift_tracked[0], "{terms:?}");
+    let why = rejection_of(&ranked, 0);
+    assert!(
+        why.contains("left arm cannot follow the squeeze and the 0.100 m lift"),
+        "{why}"
+    );
+    // The analytic grasp of the same box lifts.
+    let geometry = ObjectGeometry::from_cloud(&cloud).expect("box geometry");
+    let good = analytic_grasp(&model, &geometry, &GraspRules::default())
+        .expect("graspable")
+        .joints_rad;
+    let ranked = rank(&model, &cloud, &[sample(good)], &RankConfig::default()).expect("config");
+    assert!(ranked[0].accepted(), "{:?}", ranked[0].rejection);
+}

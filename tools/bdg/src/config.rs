@@ -155,10 +155,12 @@ impl StackConfig {
     }
 
     /// `[inference]` as bdg-inference gets it: the ranking predicts the executor's planning,
-    /// so its pregrasp back-off is the executor's.
+    /// so its pregrasp back-off, squeeze travel and lift height are the executor's.
     fn inference_value(&self) -> Result<toml::Value> {
         let mut inference = self.inference.clone();
         inference.rank.pregrasp_backoff_m = self.executor.pregrasp_backoff_m;
+        inference.rank.squeeze_max_travel_m = self.executor.squeeze_max_travel_m;
+        inference.rank.lift_height_m = self.executor.lift_height_m;
         toml::Value::try_from(&inference).context("cannot write the inference config")
     }
 
