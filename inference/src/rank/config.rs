@@ -59,12 +59,6 @@ pub struct RankConfig {
     pub clearance_weight_per_m: f64,
     /// Hand clearance beyond which more scores nothing, m.
     pub clearance_cap_m: f64,
-    /// Score per metre the worse palm is still off the surface when its hand first meets the
-    /// object along the squeeze (subtracted): a palm held off by a curled finger or the thumb,
-    /// or touching with one edge, grips by a few small contacts that slide in the lift.
-    pub palm_gap_weight_per_m: f64,
-    /// Palm gap beyond which more costs nothing (a palm that misses the object counts this), m.
-    pub palm_gap_cap_m: f64,
 }
 
 impl Default for RankConfig {
@@ -87,8 +81,6 @@ impl Default for RankConfig {
             margin_cap_rad: 0.2,
             clearance_weight_per_m: 4.0,
             clearance_cap_m: 0.05,
-            palm_gap_weight_per_m: 20.0,
-            palm_gap_cap_m: 0.1,
         }
     }
 }
@@ -128,13 +120,6 @@ impl RankConfig {
                 1e3,
             ),
             ("clearance_cap_m", self.clearance_cap_m, 0.0, 1.0),
-            (
-                "palm_gap_weight_per_m",
-                self.palm_gap_weight_per_m,
-                0.0,
-                1e3,
-            ),
-            ("palm_gap_cap_m", self.palm_gap_cap_m, 0.0, 1.0),
         ];
         for (name, value, low, high) in named {
             // NaN fails both comparisons.

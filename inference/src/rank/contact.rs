@@ -1,9 +1,8 @@
 //! Where the squeeze first meets the object. The executor drives each palm toward the palms'
 //! midpoint until the hand is blocked; what blocks it is the first part of the hand to reach
 //! the object along that line — the palm, or a curled finger, the thumb, the palm's edge when
-//! it is tilted to the surface. Only a palm that presses the surface near its middle carries
-//! the load: held off by a fingertip or touching with one edge, the grip is a few small
-//! contacts that slide when the lift pulls on them.
+//! it is tilted to the surface. That distance sizes the squeeze the arm must be able to follow
+//! (`track.rs`).
 //!
 //! The object is the solid `ObjectGeometry::from_cloud` makes of the cloud (the box, the
 //! flared wall or the ball the analytic grasp uses), so the hidden faces are there too; rays

@@ -26,7 +26,6 @@
 mod config;
 mod contact;
 mod hands;
-mod track;
 
 use bdg_model::grasp::ObjectGeometry;
 use bdg_model::{arm_q, IkError, IkParams, RobotModel};
@@ -81,10 +80,6 @@ pub struct RankTerms {
     /// before its first part — palm, finger, thumb — meets the object's solid seen in the
     /// cloud, m (infinite: it never does).
     pub squeeze_contact_m: [f64; 2],
-    /// How far each palm origin still is from the surface, along the squeeze, when that first
-    /// contact is made, m (0: the palm itself meets it; infinite: the palm passes beside or
-    /// over the object).
-    pub palm_gap_at_contact_m: [f64; 2],
     /// Smallest distance of any arm joint to its limits, rad.
     pub joint_margin_rad: f64,
     /// Values the sampler clipped to the joint limits.
@@ -227,7 +222,6 @@ impl<'a> Ranker<'a> {
             palm_clearance_m: [0.0; 2],
             hand_clearance_m: [0.0; 2],
             squeeze_contact_m: [f64::INFINITY; 2],
-            palm_gap_at_contact_m: [f64::INFINITY; 2],
             lift_tracked: [false; 2],
             lift_untracked_at_m: [(0.0, 0.0); 2],
             pregrasp_solved: [false; 2],
@@ -309,7 +303,6 @@ impl<'a> Ranker<'a> {
                     .filter_map(&travel)
                     .fold(palm.unwrap_or(f64::INFINITY), f64::min);
                 terms.squeeze_contact_m[s] = first;
-                terms.palm_gap_at_contact_m[s] = palm.map_or(f64::INFINITY, |p| p - first);
             }
             // A hand that meets nothing squeezes through the executor's whole travel.
             let squeeze_m = terms.squeeze_contact_m[s].min(self.config.squeeze_max_travel_m)
@@ -317,16 +310,27 @@ impl<'a> Ranker<'a> {
             let arm = self.model.arm(side);
             let q_arm = arm_q(side, q);
             let palm = arm.palm_pose(&q_arm);
-            match track::track_squeeze_and_lift(
-                arm,
+            // The executor's squeeze and lift from the goal, followed inside the joint limits
+            // (one arm whose wrist was clipped onto a limit may have no such path: its lift
+            // never ends).
+            match arm.track_squeeze_and_lift(
                 &q_arm,
                 &palm,
                 &direction,
                 squeeze_m,
                 self.config.lift_height_m,
+                &params,
             ) {
-                Ok(()) => terms.lift_tracked[s] = true,
-                Err(lost) => terms.lift_untracked_at_m[s] = (lost.position_error_m, lost.at_m),
+                Ok(_) => terms.lift_tracked[s] = true,
+                Err(lost) => {
+                    let error_m = match lost.error {
+                        IkError::Unreachable {
+                            position_error_m, ..
+                        } => position_error_m,
+                        _ => f64::INFINITY,
+                    };
+                    terms.lift_untracked_at_m[s] = (error_m, lost.at_m);
+                }
             }
         }
         terms
@@ -437,13 +441,8 @@ impl<'a> Ranker<'a> {
         let clearance = terms.hand_clearance_m[0]
             .min(terms.hand_clearance_m[1])
             .clamp(0.0, c.clearance_cap_m);
-        // The worse palm decides the grip; one that meets nothing is as bad as the cap.
-        let palm_gap = terms.palm_gap_at_contact_m[0]
-            .max(terms.palm_gap_at_contact_m[1])
-            .clamp(0.0, c.palm_gap_cap_m);
         terms.palms_opposed_cos + facing
             - c.surface_weight_per_m * surface
-            - c.palm_gap_weight_per_m * palm_gap
             + c.margin_weight_per_rad * terms.joint_margin_rad.clamp(0.0, c.margin_cap_rad)
             + c.clearance_weight_per_m * clearance
     }

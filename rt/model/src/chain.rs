@@ -8,6 +8,20 @@ use nalgebra::{
 };
 use shm_schema::{JointLimit, Side};
 
+use crate::{IkError, IkParams};
+
+/// Step of [`ArmChain::track_squeeze_and_lift`], m.
+pub const TRACKING_STEP_M: f64 = 0.01;
+
+/// Where a tracked path was lost: how far along it, m, and the IK's failure there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathLost {
+    /// Distance along the path, m.
+    pub at_m: f64,
+    /// Why the step there failed.
+    pub error: IkError,
+}
+
 /// Joints in one arm.
 pub const ARM_JOINTS: usize = 7;
 
@@ -151,6 +165,48 @@ impl ArmChain {
             Translation3::from(palm.translation.vector - backoff_m * normal),
             palm.rotation,
         )
+    }
+
+    /// Follow the executor's squeeze and lift from a goal `q` whose palm pose is `palm`: the
+    /// palm driven `squeeze_m` along `direction` (unit), then raised `lift_m`, orientation held,
+    /// in [`TRACKING_STEP_M`] steps each solved from the last with `params` — as a tracking
+    /// controller follows it, so a lifted pose reachable only in another branch of the arm does
+    /// not count. The joints at the path's end, or where and why it was lost. A goal against
+    /// a joint limit (a sampled wrist clipped onto it) may have no such path: the executor's
+    /// commanded palm then falls behind its target and the lift never ends.
+    #[allow(clippy::too_many_arguments)]
+    pub fn track_squeeze_and_lift(
+        &self,
+        q: &[f64; ARM_JOINTS],
+        palm: &Isometry3<f64>,
+        direction: &Vector3<f64>,
+        squeeze_m: f64,
+        lift_m: f64,
+        params: &IkParams,
+    ) -> Result<[f64; ARM_JOINTS], PathLost> {
+        let path_m = squeeze_m + lift_m;
+        let steps = (path_m / TRACKING_STEP_M).ceil().max(1.0) as usize;
+        let mut q = *q;
+        for step in 1..=steps {
+            let travelled = path_m * step as f64 / steps as f64;
+            let offset = if travelled <= squeeze_m {
+                direction * travelled
+            } else {
+                direction * squeeze_m + Vector3::z() * (travelled - squeeze_m)
+            };
+            let target = Isometry3::from_parts(
+                Translation3::from(palm.translation.vector + offset),
+                palm.rotation,
+            );
+            q = self
+                .ik(&target, &q, params)
+                .map_err(|error| PathLost {
+                    at_m: travelled,
+                    error,
+                })?
+                .q;
+        }
+        Ok(q)
     }
 
     /// Outward palm normal (palm +z, the direction the palm pushes) in the torso frame.

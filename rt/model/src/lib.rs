@@ -26,7 +26,7 @@ use std::path::Path;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 use shm_schema::{JointLimit, Side, DOF, HAND_VELOCITY_RAD_S, JOINT_LIMITS, JOINT_NAMES};
 
-pub use chain::{ArmChain, ChainJoint, Matrix6x7, ARM_JOINTS};
+pub use chain::{ArmChain, ChainJoint, Matrix6x7, PathLost, ARM_JOINTS, TRACKING_STEP_M};
 pub use error::{IkError, ModelError};
 pub use ik::{IkParams, IkSolution, PREGRASP_IK_ITERATIONS};
 

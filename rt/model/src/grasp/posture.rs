@@ -27,8 +27,6 @@ pub(crate) fn hug_seed(side: Side) -> [f64; ARM_JOINTS] {
     ]
 }
 
-/// Step of the squeeze-and-lift tracking check, m.
-const TRACKING_STEP_M: f64 = 0.01;
 
 /// Pseudo-random IK seeds tried after [`hug_seed`].
 const EXTRA_SEEDS: usize = 96;
@@ -141,8 +139,7 @@ pub(crate) fn reach(
 /// first seed, 1 mm and 0.01 rad — without restarts, so the insertion stays in the goal's
 /// branch; and the squeeze and the lift, which its differential IK tracks from there: the
 /// palm driven [`GraspRules::squeeze_depth_m`] past the clearance, then raised
-/// [`GraspRules::lift_height_m`], followed in 1 cm steps each seeded by the last, as a
-/// tracking controller would (a lifted pose reachable only in another branch is not).
+/// [`GraspRules::lift_height_m`], followed by [`ArmChain::track_squeeze_and_lift`](crate::ArmChain::track_squeeze_and_lift).
 fn plannable(
     model: &RobotModel,
     side: Side,
@@ -170,20 +167,14 @@ fn plannable(
         goal,
         &executor_like,
     )?;
-    let squeeze = (rules.clearance_m + rules.squeeze_depth_m) * normal;
-    let lift = rules.lift_height_m * Vector3::z();
-    let path_m = squeeze.norm() + lift.norm();
-    let steps = (path_m / TRACKING_STEP_M).ceil().max(1.0) as usize;
-    let mut q = *goal;
-    for step in 1..=steps {
-        // Along the squeeze, then up.
-        let travelled = path_m * step as f64 / steps as f64;
-        let offset = if travelled <= squeeze.norm() {
-            normal * travelled
-        } else {
-            squeeze + Vector3::z() * (travelled - squeeze.norm())
-        };
-        q = arm.ik(&shifted(offset), &q, &executor_like)?.q;
-    }
+    arm.track_squeeze_and_lift(
+        goal,
+        palm,
+        &normal,
+        rules.clearance_m + rules.squeeze_depth_m,
+        rules.lift_height_m,
+        &executor_like,
+    )
+    .map_err(|lost| lost.error)?;
     Ok(pregrasp.q)
 }
