@@ -9,6 +9,7 @@ use shm_schema::DOF;
 use crate::config::DenoiserConfig;
 use crate::error::InferenceError;
 use crate::layers::{Linear, Params};
+use crate::ops::bias_silu;
 
 /// The sinusoidal embedding of step `t`, `width` values (sin of the first half, cos of the
 /// second), frequencies 1 … 1/10000 as in the transformer and DDPM papers.
@@ -134,15 +135,23 @@ impl Denoiser {
     /// ε̂ [M, 26] for x_t [M, 26] and the first layer's fixed terms, broadcastable to
     /// [M, hidden].
     pub fn forward_from_terms(&self, x: &Tensor, terms: &Tensor) -> Result<Tensor, InferenceError> {
-        let mut h = x
-            .matmul(&self.first_x.weight)?
-            .broadcast_add(terms)?
-            .silu()?;
+        let pre = x.matmul(&self.first_x.weight)?;
+        // The fixed terms are one row for every candidate (sampling) or one per row (training).
+        let mut h = if terms.dim(0)? == 1 {
+            bias_silu(&pre, &terms.squeeze(0)?)?
+        } else {
+            pre.broadcast_add(terms)?.silu()?
+        };
         let last = self.rest.len() - 1;
         for (index, layer) in self.rest.iter().enumerate() {
-            h = layer.forward(&h)?;
-            if index != last {
-                h = h.silu()?;
+            if index == last {
+                h = layer.forward(&h)?;
+            } else {
+                let y = h.matmul(&layer.weight)?;
+                h = match &layer.bias {
+                    Some(bias) => bias_silu(&y, bias)?,
+                    None => y.silu()?,
+                };
             }
         }
         Ok(h)

@@ -40,6 +40,15 @@ pub fn bias_relu(x: &Tensor, bias: &Tensor) -> CandleResult<Tensor> {
     x.contiguous()?.apply_op2(&bias.contiguous()?, BiasRelu)
 }
 
+/// `silu(x + bias)` for rows `x` [M, C] and `bias` [C] (the denoiser's layers), with an exp
+/// the compiler can vectorise (candle's calls libm once per value).
+pub fn bias_silu(x: &Tensor, bias: &Tensor) -> CandleResult<Tensor> {
+    if !x.device().is_cpu() {
+        return x.broadcast_add(bias)?.silu();
+    }
+    x.contiguous()?.apply_op2(&bias.contiguous()?, BiasSilu)
+}
+
 /// `max_k relu(x[g·K + k] + bias)` → [G, C] for rows `x` [G·K, C], `bias` [C]: a shared
 /// MLP's last layer and the max-pool over each group in one pass, so the [G·K, C] activation
 /// is never stored; the gradient goes to each (group, channel)'s first maximum.
@@ -171,6 +180,127 @@ impl CustomOp2 for BiasRelu {
         let (m, c) = grad_x.dims2()?;
         let grad_bias = group_sum(&grad_x.reshape((1, m, c))?)?.reshape(c)?;
         Ok((Some(grad_x), Some(grad_bias)))
+    }
+}
+
+/// e^x to about 2e-7 relative, NaN for NaN: x = n·ln 2 + r with n an integer (ln 2 split in
+/// two so r keeps its precision), e^r by Cephes' degree-7 polynomial, 2^n put in the exponent's
+/// bits. x is clamped to [−87, 88], where f32's e^x stays normal and finite.
+#[inline]
+fn fast_exp(x: f32) -> f32 {
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    // Round to nearest without a rounding instruction: 1.5·2²³ pushes the fraction out.
+    const SHIFT: f32 = 12_582_912.0;
+    let x = x.clamp(-87.0, 88.0);
+    let n = (x * std::f32::consts::LOG2_E + SHIFT) - SHIFT;
+    let r = x - n * LN2_HI - n * LN2_LO;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 0.5;
+    let e_r = p * r * r + r + 1.0;
+    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    e_r * scale
+}
+
+/// x·σ(x).
+#[inline]
+fn silu(x: f32) -> f32 {
+    x / (1.0 + fast_exp(-x))
+}
+
+/// d silu / dx = σ(x)·(1 + x·(1 − σ(x))).
+#[inline]
+fn silu_slope(x: f32) -> f32 {
+    let sigma = 1.0 / (1.0 + fast_exp(-x));
+    sigma * (1.0 + x * (1.0 - sigma))
+}
+
+struct BiasSilu;
+
+impl CustomOp2 for BiasSilu {
+    fn name(&self) -> &'static str {
+        "bias-silu"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> CandleResult<(CpuStorage, Shape)> {
+        let x = f32_slice(s1, l1, self.name())?;
+        let bias = f32_slice(s2, l2, self.name())?;
+        let (_, c) = l1.shape().dims2()?;
+        if bias.len() != c || c == 0 {
+            return Err(candle_core::Error::Msg(format!(
+                "bias-silu: bias of {} for rows of {c}",
+                bias.len()
+            )));
+        }
+        let mut out = Vec::with_capacity(x.len());
+        for row in x.chunks_exact(c) {
+            out.extend(row.iter().zip(bias).map(|(v, b)| silu(v + b)));
+        }
+        Ok((CpuStorage::F32(out), l1.shape().clone()))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        bias: &Tensor,
+        _y: &Tensor,
+        grad: &Tensor,
+    ) -> CandleResult<(Option<Tensor>, Option<Tensor>)> {
+        let grad_x = x.contiguous()?.apply_op3_no_bwd(
+            &bias.contiguous()?,
+            &grad.contiguous()?,
+            &BiasSiluGrad,
+        )?;
+        let (m, c) = grad_x.dims2()?;
+        let grad_bias = group_sum(&grad_x.reshape((1, m, c))?)?.reshape(c)?;
+        Ok((Some(grad_x), Some(grad_bias)))
+    }
+}
+
+/// `grad · silu'(x + bias)`.
+struct BiasSiluGrad;
+
+impl CustomOp3 for BiasSiluGrad {
+    fn name(&self) -> &'static str {
+        "bias-silu-grad"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> CandleResult<(CpuStorage, Shape)> {
+        let x = f32_slice(s1, l1, self.name())?;
+        let bias = f32_slice(s2, l2, self.name())?;
+        let grad = f32_slice(s3, l3, self.name())?;
+        let (_, c) = l1.shape().dims2()?;
+        if bias.len() != c || grad.len() != x.len() || c == 0 {
+            return Err(candle_core::Error::Msg(
+                "bias-silu-grad: shapes differ".into(),
+            ));
+        }
+        let mut out = Vec::with_capacity(x.len());
+        for (row, grad) in x.chunks_exact(c).zip(grad.chunks_exact(c)) {
+            out.extend(
+                row.iter()
+                    .zip(bias)
+                    .zip(grad)
+                    .map(|((v, b), g)| g * silu_slope(v + b)),
+            );
+        }
+        Ok((CpuStorage::F32(out), l1.shape().clone()))
     }
 }
 
@@ -423,6 +553,36 @@ mod tests {
             .and_then(|t| t.relu())
             .expect("plain");
         check_gradients(&fused, &plain, &weights, &[&x, &bias]);
+    }
+
+    #[test]
+    fn bias_silu_computes_and_differentiates_as_candles_composite() {
+        let x = random(&[24, 5], 7);
+        let bias = random(&[5], 8);
+        let weights = random(&[24, 5], 9);
+        // Spread the inputs over ±8 so both tails of the exp are exercised.
+        let wide = (x.as_tensor() * 8.0).expect("scale");
+        let fused = bias_silu(&wide, bias.as_tensor()).expect("fused");
+        let plain = wide
+            .broadcast_add(bias.as_tensor())
+            .and_then(|t| t.silu())
+            .expect("plain");
+        check_gradients(&fused, &plain, &weights, &[&x, &bias]);
+    }
+
+    #[test]
+    fn the_fast_exp_is_close_to_libms_over_its_range_and_keeps_nan() {
+        let mut worst = 0.0f32;
+        for i in -8700..=8800 {
+            let x = i as f32 * 0.01;
+            let relative = (fast_exp(x) - x.exp()).abs() / x.exp();
+            worst = worst.max(relative);
+        }
+        assert!(worst < 1e-6, "worst relative error {worst}");
+        assert!(fast_exp(f32::NAN).is_nan());
+        assert!(silu(f32::NAN).is_nan());
+        assert!(silu(-200.0).abs() < 1e-30);
+        assert_eq!(silu(200.0), 200.0);
     }
 
     #[test]

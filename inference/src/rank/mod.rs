@@ -441,8 +441,7 @@ impl<'a> Ranker<'a> {
         let clearance = terms.hand_clearance_m[0]
             .min(terms.hand_clearance_m[1])
             .clamp(0.0, c.clearance_cap_m);
-        terms.palms_opposed_cos + facing
-            - c.surface_weight_per_m * surface
+        terms.palms_opposed_cos + facing - c.surface_weight_per_m * surface
             + c.margin_weight_per_rad * terms.joint_margin_rad.clamp(0.0, c.margin_cap_rad)
             + c.clearance_weight_per_m * clearance
     }

@@ -27,7 +27,6 @@ pub(crate) fn hug_seed(side: Side) -> [f64; ARM_JOINTS] {
     ]
 }
 
-
 /// Pseudo-random IK seeds tried after [`hug_seed`].
 const EXTRA_SEEDS: usize = 96;
 
