@@ -211,7 +211,7 @@ fn main() -> anyhow::Result<()> {
         );
         let outcome = run_trial_observed(
             scene.clone(),
-            config.clone(),
+            config,
             &goal,
             TrialLimits::default(),
             None,
