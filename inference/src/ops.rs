@@ -139,6 +139,37 @@ impl CustomOp1 for GroupSum {
     }
 }
 
+/// `f(x[m, c] + bias[c])` over rows `x` [M, C] (the bias-and-activation ops' one pass).
+fn map_rows_with_bias(
+    s1: &CpuStorage,
+    l1: &Layout,
+    s2: &CpuStorage,
+    l2: &Layout,
+    op: &'static str,
+    f: impl Fn(f32) -> f32,
+) -> CandleResult<(CpuStorage, Shape)> {
+    let x = f32_slice(s1, l1, op)?;
+    let bias = f32_slice(s2, l2, op)?;
+    let (_, c) = l1.shape().dims2()?;
+    if bias.len() != c || c == 0 {
+        return Err(candle_core::Error::Msg(format!(
+            "{op}: bias of {} for rows of {c}",
+            bias.len()
+        )));
+    }
+    let mut out = Vec::with_capacity(x.len());
+    for row in x.chunks_exact(c) {
+        out.extend(row.iter().zip(bias).map(|(v, b)| f(v + b)));
+    }
+    Ok((CpuStorage::F32(out), l1.shape().clone()))
+}
+
+/// The bias gradient of a bias-and-activation op: `grad_x` summed over its rows.
+fn bias_gradient(grad_x: &Tensor) -> CandleResult<Tensor> {
+    let (m, c) = grad_x.dims2()?;
+    group_sum(&grad_x.reshape((1, m, c))?)?.reshape(c)
+}
+
 struct BiasRelu;
 
 impl CustomOp2 for BiasRelu {
@@ -153,20 +184,7 @@ impl CustomOp2 for BiasRelu {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> CandleResult<(CpuStorage, Shape)> {
-        let x = f32_slice(s1, l1, self.name())?;
-        let bias = f32_slice(s2, l2, self.name())?;
-        let (_, c) = l1.shape().dims2()?;
-        if bias.len() != c || c == 0 {
-            return Err(candle_core::Error::Msg(format!(
-                "bias-relu: bias of {} for rows of {c}",
-                bias.len()
-            )));
-        }
-        let mut out = Vec::with_capacity(x.len());
-        for row in x.chunks_exact(c) {
-            out.extend(row.iter().zip(bias).map(|(v, b)| relu(v + b)));
-        }
-        Ok((CpuStorage::F32(out), l1.shape().clone()))
+        map_rows_with_bias(s1, l1, s2, l2, self.name(), relu)
     }
 
     fn bwd(
@@ -177,8 +195,7 @@ impl CustomOp2 for BiasRelu {
         grad: &Tensor,
     ) -> CandleResult<(Option<Tensor>, Option<Tensor>)> {
         let grad_x = relu_mask(y, grad)?;
-        let (m, c) = grad_x.dims2()?;
-        let grad_bias = group_sum(&grad_x.reshape((1, m, c))?)?.reshape(c)?;
+        let grad_bias = bias_gradient(&grad_x)?;
         Ok((Some(grad_x), Some(grad_bias)))
     }
 }
@@ -231,20 +248,7 @@ impl CustomOp2 for BiasSilu {
         s2: &CpuStorage,
         l2: &Layout,
     ) -> CandleResult<(CpuStorage, Shape)> {
-        let x = f32_slice(s1, l1, self.name())?;
-        let bias = f32_slice(s2, l2, self.name())?;
-        let (_, c) = l1.shape().dims2()?;
-        if bias.len() != c || c == 0 {
-            return Err(candle_core::Error::Msg(format!(
-                "bias-silu: bias of {} for rows of {c}",
-                bias.len()
-            )));
-        }
-        let mut out = Vec::with_capacity(x.len());
-        for row in x.chunks_exact(c) {
-            out.extend(row.iter().zip(bias).map(|(v, b)| silu(v + b)));
-        }
-        Ok((CpuStorage::F32(out), l1.shape().clone()))
+        map_rows_with_bias(s1, l1, s2, l2, self.name(), silu)
     }
 
     fn bwd(
@@ -259,8 +263,7 @@ impl CustomOp2 for BiasSilu {
             &grad.contiguous()?,
             &BiasSiluGrad,
         )?;
-        let (m, c) = grad_x.dims2()?;
-        let grad_bias = group_sum(&grad_x.reshape((1, m, c))?)?.reshape(c)?;
+        let grad_bias = bias_gradient(&grad_x)?;
         Ok((Some(grad_x), Some(grad_bias)))
     }
 }
