@@ -187,6 +187,24 @@ pub const JOINT_LIMITS: [JointLimit; DOF] = [
     lim(0.0, 1.1641, HAND_EFFORT_NM, HAND_VELOCITY_RAD_S),
 ];
 
+/// Newtons per gram-force: the RH56DFTP reports and takes forces in gram-force (FORCE_ACT,
+/// FORCE_SET); everything inside the stack is in N.
+pub const NEWTON_PER_GRAM_FORCE: f64 = 9.806_65e-3;
+
+/// The one map between an Inspire hand value and radians. The hand's own values are
+/// normalised `v` (1 = open, 0 = closed; the register ANGLE_SET/ANGLE_ACT holds `1000·v`, the
+/// teleoperation recordings `v`), in the hardware order of [`hand`]; each maps linearly to the
+/// URDF joint its actuator drives, 1 → 0 rad (open) and 0 → that joint's upper limit in
+/// [`JOINT_LIMITS`]: `q = (1 − v) · upper`. `joint` is the index in the hand's 6-slice (0..6).
+pub fn hand_rad_from_normalised(value: f64, joint: usize) -> f64 {
+    (1.0 - value) * JOINT_LIMITS[LEFT_HAND.start + joint].upper_rad
+}
+
+/// The inverse of [`hand_rad_from_normalised`]: `v = 1 − q / upper`.
+pub fn normalised_from_hand_rad(q_rad: f64, joint: usize) -> f64 {
+    1.0 - q_rad / JOINT_LIMITS[LEFT_HAND.start + joint].upper_rad
+}
+
 /// Index of a joint in the 26-vector by its URDF name.
 pub fn joint_index(name: &str) -> Option<usize> {
     JOINT_NAMES.iter().position(|n| *n == name)
@@ -222,5 +240,19 @@ mod tests {
         }
         assert_eq!(joint_index("right_thumb_1_joint"), Some(25));
         assert_eq!(joint_index("no_such_joint"), None);
+    }
+
+    #[test]
+    fn hand_values_map_open_to_zero_and_closed_to_the_upper_limit_and_back() {
+        for joint in 0..HAND_DOF {
+            let upper = JOINT_LIMITS[RIGHT_HAND.start + joint].upper_rad;
+            assert_eq!(hand_rad_from_normalised(1.0, joint), 0.0);
+            assert!((hand_rad_from_normalised(0.0, joint) - upper).abs() < 1e-12);
+            let q = 0.3 * upper;
+            assert!(
+                (hand_rad_from_normalised(normalised_from_hand_rad(q, joint), joint) - q).abs()
+                    < 1e-12
+            );
+        }
     }
 }

@@ -8,6 +8,7 @@
 //! Receivers validate every value with [`validate`] before acting on it.
 
 pub mod access;
+pub mod hand_state;
 pub mod layout;
 pub mod messages;
 pub mod ports;
@@ -17,6 +18,7 @@ pub mod sim_fault;
 pub mod tactile;
 pub mod validate;
 
+pub use hand_state::{HandLinkFailure, HandReading, HandState};
 pub use layout::*;
 pub use messages::*;
 pub use reason::{Reason, ReasonCode};

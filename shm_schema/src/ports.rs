@@ -51,6 +51,7 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateE
 use iceoryx2::service::service_name::ServiceNameError;
 
 use crate::access::{self, AccessError};
+use crate::hand_state::HandState;
 use crate::messages::{
     ExecutorStatus, GraspSet, HandSense, JointCommand, JointState, ObjectCloud, ObjectTruth,
     OperatorCommand, RgbdFrame, Zeroable,
@@ -401,6 +402,7 @@ macro_rules! topic {
 
 topic!(JointState, Qos::STREAM, joint_state);
 topic!(HandSense, Qos::STREAM, hand_sense);
+topic!(HandState, Qos::STREAM, hand_state);
 topic!(JointCommand, Qos::STREAM, joint_command);
 topic!(ExecutorStatus, Qos::STREAM, executor_status);
 topic!(ObjectTruth, Qos::TRUTH, object_truth);

@@ -59,6 +59,10 @@ impl ServiceNames {
     pub fn hand_sense(&self) -> String {
         self.name("robot/hand_sense")
     }
+    /// [`crate::HandState`], hand bridge → recorder, operator, arm bridge.
+    pub fn hand_state(&self) -> String {
+        self.name("robot/hand_state")
+    }
     /// Event: the robot side published a new state (lock-step wake-up of the executor).
     pub fn robot_state_event(&self) -> String {
         self.name("robot/state_ready")

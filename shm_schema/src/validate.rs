@@ -4,7 +4,7 @@
 //! Errors are `Copy` and carry numbers, not text, so the real-time loop can keep them without
 //! allocating; `Display` (via thiserror) renders them for people.
 
-use crate::layout::{DOF, HAND_DOF, JOINT_LIMITS, JOINT_NAMES};
+use crate::layout::{DOF, HAND_DOF, JOINT_LIMITS, JOINT_NAMES, NEWTON_PER_GRAM_FORCE};
 use crate::messages::{
     grasp_flags, CommandMode, GraspSet, GraspSetReason, HandSense, JointCommand, JointState,
     MAX_GRASPS,
@@ -13,7 +13,7 @@ use crate::reason::{Reason, ReasonCode};
 use crate::tactile::{TAXELS_PER_HAND, TAXEL_MAX_RAW};
 
 /// Largest force an RH56DFTP actuator reports (FORCE_ACT range ±4000 gf), N.
-pub const HAND_FORCE_RANGE_N: f64 = 4000.0 * 9.806_65 / 1000.0;
+pub const HAND_FORCE_RANGE_N: f64 = 4000.0 * NEWTON_PER_GRAM_FORCE;
 
 /// What was wrong with a value.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]

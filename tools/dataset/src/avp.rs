@@ -36,7 +36,7 @@ use nalgebra::{Isometry3, Translation3};
 use serde_json::Value;
 use shm_schema::{
     Header, Intrinsics, JointState, Pose, ServiceNames, DOF, HAND_DOF, IMAGE_HEIGHT, IMAGE_WIDTH,
-    JOINT_LIMITS, LEFT_ARM, LEFT_HAND, RIGHT_ARM, RIGHT_HAND,
+    LEFT_ARM, LEFT_HAND, RIGHT_ARM, RIGHT_HAND,
 };
 
 use crate::error::DatasetError;
@@ -70,15 +70,9 @@ pub struct ImportReport {
     pub trials: Vec<String>,
 }
 
-/// Normalised Inspire value (1 open, 0 closed) → radians of hand joint `joint` (0..6).
-pub fn hand_rad_from_normalised(value: f64, joint: usize) -> f64 {
-    (1.0 - value) * JOINT_LIMITS[LEFT_HAND.start + joint].upper_rad
-}
-
-/// Radians of hand joint `joint` → normalised Inspire value.
-pub fn normalised_from_hand_rad(q_rad: f64, joint: usize) -> f64 {
-    1.0 - q_rad / JOINT_LIMITS[LEFT_HAND.start + joint].upper_rad
-}
+/// The hand map `q = (1 − v) · upper` and back, kept in `shm_schema` (the hand bridge uses the
+/// same rule for the register values).
+pub use shm_schema::{hand_rad_from_normalised, normalised_from_hand_rad};
 
 /// One item of an episode, read.
 #[derive(Debug, Clone, PartialEq)]
