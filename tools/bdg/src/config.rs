@@ -65,6 +65,9 @@ pub struct StackConfig {
     /// Synthesis parameters (sampler, candidates, seed, ranking), checked here and handed to
     /// bdg-inference; the ranking's pregrasp back-off is always the executor's.
     pub inference: bdg_inference::serve::ServeConfig,
+    /// `bdg-hand-bridge`'s settings (the hands on the robot); `bdg` starts no bridge, so they
+    /// are not read here: bdg-hand-bridge checks them when it starts.
+    pub hand_bridge: toml::Table,
 }
 
 impl StackConfig {
