@@ -215,9 +215,9 @@ fn writes_land_in_angle_force_and_speed_set_and_reads_decode_every_block() {
         "HandSense published"
     );
     let forces_gf = [[-1000, 250, 0, -4000, 4000, 1], [-1, -2, -3, -4, -5, -6]];
-    for hand in 0..2 {
-        for joint in 0..HAND_DOF {
-            let expected = f64::from(forces_gf[hand][joint]) * NEWTON_PER_GRAM_FORCE;
+    for (hand, hand_forces_gf) in forces_gf.iter().enumerate() {
+        for (joint, &force_gf) in hand_forces_gf.iter().enumerate() {
+            let expected = f64::from(force_gf) * NEWTON_PER_GRAM_FORCE;
             assert!(
                 (sense.force_n[hand][joint] - expected).abs() < 1e-9,
                 "{hand} {joint}"
