@@ -247,16 +247,12 @@ fn a_stalled_hand_goes_stale_with_its_reason_and_never_blocks_the_other() {
     });
 
     left.send("stall");
-    let stalled_at = Instant::now();
+    // How soon it is noticed is in cycles, with the real executor (tests/tests/hand_bridge.rs),
+    // not in wall time here.
     let state = executor.drive_until(open, "the left reading stale", |s| s.hands[0].stale == 1);
-    let noticed = stalled_at.elapsed();
     assert_eq!(
         state.hands[1].stale, 0,
         "the right hand stays fresh: {state:?}"
-    );
-    assert!(
-        noticed < Duration::from_millis(500),
-        "stale after {noticed:?}"
     );
     bridge.wait_for_line(
         &format!(
