@@ -120,6 +120,14 @@ impl Gate {
         Ok(())
     }
 
+    /// Whether a cloud not answered now is to be offered again: only while no executor has
+    /// been seen at all (the stack still starting) and while the cloud is younger than a status
+    /// may be. Otherwise the first frame's cloud is lost to a start-up race, and which cloud a
+    /// lock-step trial answers depends on process timing rather than on its seed.
+    pub fn keep_until_executor(&self, header: &Header, now_ns: u64) -> bool {
+        self.status.is_none() && check_age(header.stamp_ns, now_ns, self.max_status_age_ms).is_ok()
+    }
+
     /// The cloud with `header` was answered by the set with `set_seq`: wait for the executor.
     pub fn served(&mut self, header: &Header, set_seq: u64) {
         self.last_cloud = Some((header.seq, header.stamp_ns));
@@ -154,6 +162,21 @@ mod tests {
             stamp_ns: stamp_ms * MS,
             ..Header::default()
         }
+    }
+
+    #[test]
+    fn a_cloud_from_before_the_first_executor_is_kept_while_young() {
+        let mut gate = Gate::new(500.0, 50);
+        assert!(gate.keep_until_executor(&cloud(1, 1000), 1100 * MS));
+        assert!(
+            !gate.keep_until_executor(&cloud(1, 1000), 1600 * MS),
+            "too old"
+        );
+        gate.observe_status(&status(ExecutorState::Idle, 1, 0, 1100));
+        assert_eq!(gate.check(&cloud(1, 1000), 1150 * MS), Ok(()));
+        // Once an executor was seen, a cloud it is too busy for is not kept.
+        gate.observe_status(&status(ExecutorState::Approach, 2, 0, 1150));
+        assert!(!gate.keep_until_executor(&cloud(2, 1160), 1170 * MS));
     }
 
     #[test]

@@ -137,6 +137,9 @@ pub fn run(
     let mut cloud = Box::new(ObjectCloud::zeroed());
     let mut set_seq = 0u64;
     let mut last_flag = None;
+    // The cloud in `cloud` came before any executor did and is offered again (Gate::
+    // keep_until_executor).
+    let mut held = false;
     loop {
         if node.wait(poll).is_err() || stop.load(Ordering::Relaxed) {
             break;
@@ -146,18 +149,23 @@ pub fn run(
             Ok(false) => {}
             Err(error) => stats.port_error(error),
         }
-        match clouds.latest_into(cloud.as_mut()) {
-            Ok(true) => {}
-            Ok(false) => continue,
+        let new_cloud = match clouds.latest_into(cloud.as_mut()) {
+            Ok(new) => new,
             Err(error) => {
                 stats.port_error(error);
-                continue;
+                false
             }
-        }
-        if gate.check(&cloud.header, monotonic_now_ns()).is_err() {
-            stats.clouds_skipped += 1;
+        };
+        if !new_cloud && !held {
             continue;
         }
+        let now_ns = monotonic_now_ns();
+        if gate.check(&cloud.header, now_ns).is_err() {
+            stats.clouds_skipped += u64::from(new_cloud);
+            held = gate.keep_until_executor(&cloud.header, now_ns);
+            continue;
+        }
+        held = false;
         let answer = synthesiser.answer(&cloud);
         set_seq += 1;
         let header = Header::now(set_seq, source::INFERENCE);

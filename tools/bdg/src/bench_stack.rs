@@ -58,6 +58,7 @@ impl DemoStacks {
             urdf: None,
             lock_step: false,
             no_perception: false,
+            external_cloud: false,
         };
         for (binary, args) in stack::processes(&config, &options, &run_dir) {
             supervisor.spawn(binary, &args)?;

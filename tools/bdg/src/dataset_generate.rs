@@ -68,7 +68,7 @@ pub struct MergeArgs {
 }
 
 /// `I/N` → (I, N) with I < N.
-fn parse_shard(text: &str) -> Result<(usize, usize)> {
+pub(crate) fn parse_shard(text: &str) -> Result<(usize, usize)> {
     let parsed = text
         .split_once('/')
         .and_then(|(i, n)| Some((i.trim().parse().ok()?, n.trim().parse().ok()?)));
@@ -78,7 +78,8 @@ fn parse_shard(text: &str) -> Result<(usize, usize)> {
     }
 }
 
-fn load_catalogue(path: Option<&Path>) -> Result<(Catalogue, String)> {
+/// The catalogue in `path`, or the shipped one (built in), with the name to report it by.
+pub(crate) fn load_catalogue(path: Option<&Path>) -> Result<(Catalogue, String)> {
     match path {
         Some(path) => Ok((Catalogue::load(path)?, path.display().to_string())),
         None => {

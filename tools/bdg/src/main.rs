@@ -10,6 +10,8 @@ mod config;
 mod dataset;
 mod dataset_generate;
 mod demo;
+mod eval;
+mod outcome;
 mod perceive;
 mod record;
 mod replay;
@@ -20,6 +22,7 @@ mod supervisor;
 mod train;
 mod train_plot;
 mod trial;
+mod trial_run;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -61,6 +64,10 @@ enum Commands {
     /// Train the grasp model (PointNet++ + DDPM) on a dataset's pairs: loss curve,
     /// resumable checkpoints.
     Train(train::TrainArgs),
+    /// The paper's evaluation in simulation through the real processes: held-out objects ×
+    /// placements × trials, one row per variant (ablations, baselines, robustness), the
+    /// failure taxonomy; `bdg eval merge` joins shards.
+    Eval(eval::EvalArgs),
 }
 
 /// Options of `bdg demo`.
@@ -124,6 +131,7 @@ fn main() -> ExitCode {
         Commands::Show(args) => show::run(&args),
         Commands::Dataset(command) => dataset::run(&command),
         Commands::Train(args) => train::run(&args),
+        Commands::Eval(args) => eval::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -16,7 +16,7 @@ use bdg_record::{json, topics};
 use shm_schema::{ExecutorState, ExecutorStatus, Side};
 
 use crate::show_png;
-use crate::trial::{Criterion, Judge};
+use crate::trial::{Criterion, Judge, PalmHistory};
 
 /// Options of `bdg show`.
 #[derive(clap::Args, Debug, Clone)]
@@ -130,6 +130,12 @@ pub fn run(args: &ShowArgs) -> Result<ExitCode> {
     let mut truths = decode_all(&path, topics::OBJECT_TRUTH, &raw, json::decode_object_truth)?;
     truths.sort_by_key(|t| t.header.stamp_ns);
     let goals = decode_all(&path, topics::GRASP_SET, &raw, json::decode_grasp_set)?;
+    let mut joint_states = decode_all(&path, topics::JOINT_STATE, &raw, json::decode_joint_state)?;
+    joint_states.sort_by_key(|j| j.header.seq);
+    let mut palms = PalmHistory::new(bdg_model::RobotModel::own()?, joint_states.len());
+    for joints in &joint_states {
+        palms.record(joints);
+    }
 
     let info = recording.metadata(metadata::RECORDING);
     let field = |key: &str| {
@@ -256,7 +262,7 @@ pub fn run(args: &ShowArgs) -> Result<ExitCode> {
             let mut judge = Judge::new(criterion);
             judge.start(&truths[start_at]);
             for truth in &truths[start_at + 1..] {
-                judge.observe(truth);
+                judge.observe(truth, palms.at(truth.header.seq));
             }
             let verdict = judge.verdict();
             println!(

@@ -25,6 +25,9 @@ pub struct StackOptions<'a> {
     pub lock_step: bool,
     /// Scripted only: no bdg-perception.
     pub no_perception: bool,
+    /// Learned: the object cloud comes from the launcher (full observation), so no
+    /// perception runs, alone or inside bdg-inference.
+    pub external_cloud: bool,
 }
 
 /// The per-launch folder holding the TOML each process reads; removed on drop.
@@ -154,7 +157,9 @@ fn pipeline(
     if let Some(urdf) = options.urdf {
         inference_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
     }
-    if launch.inference_with_perception {
+    if options.external_cloud {
+        vec![("bdg-inference", inference_args)]
+    } else if launch.inference_with_perception {
         inference_args.push("--perception".to_string());
         if let Some(core) = launch.perception_core {
             inference_args.extend(["--perception-core".to_string(), core.to_string()]);

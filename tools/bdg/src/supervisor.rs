@@ -20,6 +20,8 @@ pub struct Supervisor {
     /// Where the children's stdout and stderr go (None: inherited); set only by the bench,
     /// whose children then also start SCHED_OTHER on every core.
     log: Option<std::fs::File>,
+    /// Children start SCHED_OTHER on every core (the bench's).
+    plain: bool,
 }
 
 /// Directory holding the stack's binaries: the one `bdg` itself runs from.
@@ -38,6 +40,17 @@ impl Supervisor {
         Supervisor {
             children: Vec::new(),
             log: Some(log),
+            plain: true,
+        }
+    }
+
+    /// A supervisor whose children write their output to `log` (an evaluation's trial log);
+    /// each process places itself as its arguments say.
+    pub fn logging_to(log: std::fs::File) -> Self {
+        Supervisor {
+            children: Vec::new(),
+            log: Some(log),
+            plain: false,
         }
     }
 
@@ -50,9 +63,10 @@ impl Supervisor {
                 path.display()
             );
         }
-        let mut command = match &self.log {
-            Some(_) => bdg_benches::sched::plain_command(&path),
-            None => Command::new(&path),
+        let mut command = if self.plain {
+            bdg_benches::sched::plain_command(&path)
+        } else {
+            Command::new(&path)
         };
         command.args(args);
         if let Some(log) = &self.log {
