@@ -78,7 +78,7 @@ pub struct RankTerms {
     pub pregrasp_residual_rad: [f64; 2],
     /// How far each hand moves along the executor's squeeze (toward the palms' midpoint)
     /// before its first part — palm, finger, thumb — meets the object's solid seen in the
-    /// cloud, m (infinite: it never does).
+    /// cloud, m (infinite: it never does; NaN: no solid was fitted to the cloud).
     pub squeeze_contact_m: [f64; 2],
     /// Smallest distance of any arm joint to its limits, rad.
     pub joint_margin_rad: f64,
@@ -221,7 +221,7 @@ impl<'a> Ranker<'a> {
             surface_ahead_m: [0.0; 2],
             palm_clearance_m: [0.0; 2],
             hand_clearance_m: [0.0; 2],
-            squeeze_contact_m: [f64::INFINITY; 2],
+            squeeze_contact_m: [f64::NAN; 2],
             lift_tracked: [false; 2],
             lift_untracked_at_m: [(0.0, 0.0); 2],
             pregrasp_solved: [false; 2],
@@ -304,9 +304,13 @@ impl<'a> Ranker<'a> {
                     .fold(palm.unwrap_or(f64::INFINITY), f64::min);
                 terms.squeeze_contact_m[s] = first;
             }
-            // A hand that meets nothing squeezes through the executor's whole travel.
-            let squeeze_m = terms.squeeze_contact_m[s].min(self.config.squeeze_max_travel_m)
-                + self.config.squeeze_depth_m;
+            // A hand that meets nothing (or nothing known) squeezes the executor's whole travel.
+            let contact_m = terms.squeeze_contact_m[s];
+            let squeeze_m = if contact_m.is_nan() {
+                self.config.squeeze_max_travel_m
+            } else {
+                contact_m.min(self.config.squeeze_max_travel_m)
+            } + self.config.squeeze_depth_m;
             let arm = self.model.arm(side);
             let q_arm = arm_q(side, q);
             let palm = arm.palm_pose(&q_arm);
@@ -367,6 +371,20 @@ impl<'a> Ranker<'a> {
                     at_m,
                     error_m,
                     params.position_tolerance_m
+                ));
+            }
+        }
+        for side in Side::BOTH {
+            let s = side.index();
+            // Infinite only when the squeeze line was traced and met nothing (no geometry
+            // leaves it NaN): the executor would squeeze its whole travel and fault.
+            if terms.squeeze_contact_m[s] > c.squeeze_max_travel_m {
+                return Some(format!(
+                    "the {} hand meets the object nowhere along the squeeze's {:.3} m travel \
+                     (first contact {:.3} m)",
+                    side_name(side),
+                    c.squeeze_max_travel_m,
+                    terms.squeeze_contact_m[s]
                 ));
             }
         }

@@ -19,7 +19,12 @@ fn box_geometry(lowered_m: f64) -> ObjectGeometry {
 
 /// Points on the box's top and four sides every 2 cm (what a full view would give).
 fn box_cloud() -> Vec<[f32; 3]> {
-    let (cx, hx, hy, h) = (0.45f32, 0.15f32, 0.20f32, 0.25f32);
+    box_cloud_of_height(0.25)
+}
+
+/// The same footprint, `h` m tall.
+fn box_cloud_of_height(h: f32) -> Vec<[f32; 3]> {
+    let (cx, hx, hy) = (0.45f32, 0.15f32, 0.20f32);
     let steps = |length: f32| (0..=(length / 0.02).round() as usize).map(move |i| i as f32 * 0.02);
     let mut points = Vec::new();
     for x in steps(2.0 * hx) {
@@ -387,4 +392,23 @@ fn a_goal_whose_lift_cannot_be_tracked_inside_the_joint_limits_is_rejected() {
         .joints_rad;
     let ranked = rank(&model, &cloud, &[sample(good)], &RankConfig::default()).expect("config");
     assert!(ranked[0].accepted(), "{:?}", ranked[0].rejection);
+}
+
+#[test]
+fn a_goal_whose_squeeze_meets_nothing_is_rejected() {
+    let model = model();
+    // The 25 cm box's grasp over a 4 cm slab of the same footprint: the palms squeeze 19 cm
+    // above it and would travel the executor's whole allowance without being blocked.
+    let good = good_grasp(&model);
+    let slab = box_cloud_of_height(0.04);
+    let ranked = rank(&model, &slab, &[sample(good)], &RankConfig::default()).expect("config");
+    let why = rejection_of(&ranked, 0);
+    assert!(why.contains("meets the object nowhere along the squeeze"), "{why}");
+    let terms = ranked[0].terms.expect("measured");
+    assert!(terms.squeeze_contact_m.iter().any(|m| m.is_infinite()), "{terms:?}");
+    // On the box it grasps, each hand meets it within a few centimetres.
+    let ranked = rank(&model, &box_cloud(), &[sample(good)], &RankConfig::default()).unwrap();
+    assert!(ranked[0].accepted(), "{:?}", ranked[0].rejection);
+    let contact = ranked[0].terms.expect("measured").squeeze_contact_m;
+    assert!(contact.iter().all(|m| *m < 0.05), "{contact:?}");
 }
