@@ -6,18 +6,19 @@
 //! new one serves the next cloud; the one-process shape publishes the cloud and a set.
 //!
 //! The models are random-weight checkpoints written by the test, not the trained model
-//! (`write_random_checkpoint`: a tiny network centred on the analytic grasp of the box).
+//! (`write_random_checkpoint`: a tiny network centred on the analytic grasp of the box); the
+//! baseline without DDPM (`--synthesis analytic`) runs with no model at all.
 
 use std::time::Duration;
 
 use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
-use bdg_model::RobotModel;
+use bdg_model::{arm_q, RobotModel};
 use bdg_perception::synthetic::{Shape, SyntheticScene};
 use bdg_tests::inference::{write_random_checkpoint, InferencePeer};
 use nalgebra::Vector3;
 use shm_schema::{
     grasp_flags, source, validate_goal, validate_grasp_set, CloudStatus, ExecutorState,
-    GraspSetReason, DOF,
+    GraspSetReason, Side, DOF, JOINT_LIMITS,
 };
 
 const WAIT: Duration = Duration::from_secs(60);
@@ -190,4 +191,70 @@ fn the_one_process_shape_publishes_the_cloud_on_its_service_and_a_grasp_set_for_
         peer.log_text()
     );
     assert!(set.count >= 1);
+}
+
+#[test]
+fn the_analytic_baseline_serves_one_open_symmetric_grasp_without_a_model_and_flags_bad_clouds() {
+    bdg_tests::require_release("this test");
+    // A checkpoint that does not exist: the baseline must not try to load it.
+    let args = [
+        "--synthesis",
+        "analytic",
+        "--model",
+        "/nonexistent/model.safetensors",
+    ];
+    let mut peer = InferencePeer::start("analytic", &args);
+    peer.wait_until_connected(WAIT);
+
+    let cloud = box_cloud();
+    let good = peer.send_cloud(CloudStatus::Valid, &cloud);
+    let set = peer.wait_set_for(good, WAIT);
+    assert_eq!(set.flagged(), None, "{}", peer.log_text());
+    assert_eq!(
+        (set.count, set.cloud_seq, set.header.source),
+        (1, good, source::INFERENCE)
+    );
+    validate_grasp_set(&set).expect("the executor would take it");
+    let goal = set.candidates[0].joints_rad;
+    for side in Side::BOTH {
+        for index in side.hand() {
+            assert_eq!(
+                goal[index], JOINT_LIMITS[index].lower_rad,
+                "hand joint {index} open"
+            );
+        }
+    }
+    let model = RobotModel::own().expect("robot");
+    let [left, right] = Side::BOTH.map(|side| {
+        model
+            .arm(side)
+            .palm_pose(&arm_q(side, &goal))
+            .translation
+            .vector
+    });
+    let centroid = cloud
+        .iter()
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .sum::<Vector3<f64>>()
+        / cloud.len() as f64;
+    let middle = (left + right) / 2.0;
+    assert!(
+        (middle.xy() - centroid.xy()).norm() < 0.01 && (left.z - right.z).abs() < 0.005,
+        "palms {left:?} and {right:?} are not symmetric about the centroid {centroid:?}"
+    );
+
+    let small = peer.send_cloud(CloudStatus::Valid, &cloud[..40]);
+    assert_eq!(
+        peer.wait_set_for(small, WAIT).flagged(),
+        Some(GraspSetReason::CloudTooSmall)
+    );
+    let mut nan = cloud.clone();
+    nan[5][2] = f32::NAN;
+    let nan = peer.send_cloud(CloudStatus::Valid, &nan);
+    let set = peer.wait_set_for(nan, WAIT);
+    assert_eq!(set.flagged(), Some(GraspSetReason::CloudNonFinite));
+    assert_eq!(set.count, 0);
+    let log = peer.log_text();
+    assert!(log.contains("synthesis analytic"), "{log}");
+    assert!(!log.contains("ModelUnavailable"), "{log}");
 }

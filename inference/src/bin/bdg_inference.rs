@@ -2,8 +2,9 @@
 //! `ExecutorStatus`; when the executor is Idle and a new cloud arrives, publishes one ranked
 //! `GraspSet` in place in shared memory (`bdg_inference::serve`). A model that fails to load is
 //! not fatal: every request is then answered with a set flagged invalid, so the executor and
-//! the operator see why nothing moves. Restarted after a crash it re-attaches to its services
-//! and serves the next request.
+//! the operator see why nothing moves. `--synthesis analytic` (or `[inference] synthesis`)
+//! serves the baseline without DDPM instead, loading no model. Restarted after a crash it
+//! re-attaches to its services and serves the next request.
 //!
 //! `--perception` runs `bdg-perception`'s loop (`bdg_perception::serve`) on a thread of its own
 //! in the same process: the cloud is still published on its service, for the recorder and
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use bdg_inference::checkpoint;
 use bdg_inference::rank::Ranker;
-use bdg_inference::serve::{run, shipped_model_path, Gate, ServeConfig, Synthesiser};
+use bdg_inference::serve::{run, shipped_model_path, Gate, ServeConfig, Synthesis, Synthesiser};
 use bdg_model::sched::RtSetup;
 use bdg_model::RobotModel;
 use bdg_perception::serve::{serve as serve_perception, ServeOptions};
@@ -45,6 +46,11 @@ struct Args {
     /// Pin the process (synthesis, and perception unless --perception-core) to this core.
     #[arg(long, value_name = "N")]
     core: Option<usize>,
+    /// What makes the candidates: ddpm (the learned model) or analytic (the baseline without
+    /// DDPM: the analytic grasp of the cloud's geometry, hands open; no checkpoint is loaded);
+    /// default: [inference] synthesis, else ddpm.
+    #[arg(long, value_name = "ddpm|analytic")]
+    synthesis: Option<Synthesis>,
     /// Checkpoint (NAME.safetensors with NAME.json beside it); default: [inference] model,
     /// else inference/models/cpu.safetensors of the checkout this binary was built in.
     #[arg(long, value_name = "FILE.safetensors")]
@@ -112,12 +118,56 @@ fn pin(core: Option<usize>, what: &str) {
     }
 }
 
+/// The checkpoint of `config` (else the shipped one), warmed up; or why it did not load (not
+/// fatal: every request is then answered flagged ModelUnavailable).
+fn load_model(
+    config: &ServeConfig,
+    sampler: bdg_inference::Sampler,
+    core: Option<usize>,
+) -> std::result::Result<bdg_inference::GraspModel, String> {
+    let model_path = config.model.clone().unwrap_or_else(shipped_model_path);
+    match checkpoint::load(&model_path, &Device::Cpu) {
+        Ok((model, record)) => {
+            eprintln!(
+                "bdg-inference: model {} (preset {}, step {}, {} points), sampler {sampler}, {} \
+                 candidates, seed {}, core {}",
+                model_path.display(),
+                record.preset,
+                record.step,
+                model.config().encoder.points,
+                config.candidates,
+                config.seed,
+                core.map_or("unpinned".to_string(), |core| core.to_string())
+            );
+            let started = Instant::now();
+            match model.warm_up(config.candidates, sampler) {
+                Ok(()) => eprintln!(
+                    "bdg-inference: warmed up in {:.0} ms (one made-up cloud)",
+                    started.elapsed().as_secs_f64() * 1e3
+                ),
+                Err(error) => eprintln!("bdg-inference: warning: warm-up failed: {error}"),
+            }
+            Ok(model)
+        }
+        Err(error) => {
+            eprintln!(
+                "bdg-inference: warning: no model ({error}); every request is answered with a \
+                 grasp set flagged ModelUnavailable"
+            );
+            Err(error.to_string())
+        }
+    }
+}
+
 fn main() -> Result<()> {
     bdg_inference::runtime::keep_freed_memory();
     let args = Args::parse();
     bdg_inference::runtime::set_compute_threads(args.threads);
     let file = load_config(args.config.as_ref())?;
     let mut config = file.inference;
+    if let Some(synthesis) = args.synthesis {
+        config.synthesis = synthesis;
+    }
     if let Some(model) = &args.model {
         config.model = Some(model.clone());
     }
@@ -153,46 +203,30 @@ fn main() -> Result<()> {
     let ranker = Ranker::new(&robot, config.rank.clone()).context("invalid [inference.rank]")?;
     pin(args.core, "synthesis");
 
-    let model_path = config.model.clone().unwrap_or_else(shipped_model_path);
-    let model = match checkpoint::load(&model_path, &Device::Cpu) {
-        Ok((model, record)) => {
+    let mut synthesiser = match config.synthesis {
+        Synthesis::Ddpm => Synthesiser::new(
+            load_model(&config, sampler, args.core),
+            ranker,
+            sampler,
+            config.candidates,
+            ChaCha8Rng::seed_from_u64(config.seed),
+        ),
+        Synthesis::Analytic => {
+            if config.model.is_some() {
+                eprintln!(
+                    "bdg-inference: warning: synthesis analytic loads no model: the checkpoint \
+                     given is not used"
+                );
+            }
             eprintln!(
-                "bdg-inference: model {} (preset {}, step {}, {} points), sampler {sampler}, {} \
-                 candidates, seed {}, core {}",
-                model_path.display(),
-                record.preset,
-                record.step,
-                model.config().encoder.points,
-                config.candidates,
-                config.seed,
+                "bdg-inference: synthesis analytic (without DDPM): one candidate per cloud, the \
+                 analytic grasp of its geometry with both hands open; no model loaded; core {}",
                 args.core
                     .map_or("unpinned".to_string(), |core| core.to_string())
             );
-            let started = Instant::now();
-            match model.warm_up(config.candidates, sampler) {
-                Ok(()) => eprintln!(
-                    "bdg-inference: warmed up in {:.0} ms (one made-up cloud)",
-                    started.elapsed().as_secs_f64() * 1e3
-                ),
-                Err(error) => eprintln!("bdg-inference: warning: warm-up failed: {error}"),
-            }
-            Ok(model)
-        }
-        Err(error) => {
-            eprintln!(
-                "bdg-inference: warning: no model ({error}); every request is answered with a \
-                 grasp set flagged ModelUnavailable"
-            );
-            Err(error.to_string())
+            Synthesiser::analytic(ranker)
         }
     };
-    let mut synthesiser = Synthesiser::new(
-        model,
-        ranker,
-        sampler,
-        config.candidates,
-        ChaCha8Rng::seed_from_u64(config.seed),
-    );
     let mut gate = Gate::new(config.max_status_age_ms, config.response_cycles);
 
     // Either loop ending (a signal, or an error) ends the other.

@@ -1,6 +1,8 @@
 //! The ranking's thresholds and weights, the `[inference.rank]` table.
 
+use bdg_model::grasp::GraspRules;
 use serde::{Deserialize, Serialize};
+use shm_schema::JOINT_LIMITS;
 
 use crate::error::InferenceError;
 
@@ -24,6 +26,10 @@ pub struct RankConfig {
     /// The executor's squeeze travel, m (`ExecutorConfig::squeeze_max_travel_m`): a hand that
     /// meets nothing squeezes this far.
     pub squeeze_max_travel_m: f64,
+    /// The executor's shoulder roll of its q1, the left arm's approach start, rad
+    /// (`ExecutorConfig::lateral_shoulder_roll_rad`, 1.0 as shipped): the analytic synthesis
+    /// picks the arm posture that this executor's approach reaches ([`Self::grasp_rules`]).
+    pub lateral_shoulder_roll_rad: f64,
     /// Least −(n_left · n_right): the palm normals must be this close to opposed (0.5: within
     /// 60°).
     pub min_opposition_cos: f64,
@@ -68,6 +74,7 @@ impl Default for RankConfig {
             lift_height_m: 0.10,
             squeeze_depth_m: 0.05,
             squeeze_max_travel_m: 0.15,
+            lateral_shoulder_roll_rad: 1.0,
             min_opposition_cos: 0.5,
             min_facing_cos: 0.5,
             max_surface_distance_m: 0.15,
@@ -129,6 +136,15 @@ impl RankConfig {
                 )));
             }
         }
+        let roll = &JOINT_LIMITS[1];
+        let value = self.lateral_shoulder_roll_rad;
+        if !(value >= roll.lower_rad && value <= roll.upper_rad) {
+            return Err(InferenceError::Config(format!(
+                "rank lateral_shoulder_roll_rad = {value} rad is outside the left shoulder \
+                 roll's limits [{}, {}]",
+                roll.lower_rad, roll.upper_rad
+            )));
+        }
         if let Some(z) = self.table_z_m {
             if !z.is_finite() {
                 return Err(InferenceError::Config(format!(
@@ -137,5 +153,21 @@ impl RankConfig {
             }
         }
         Ok(())
+    }
+
+    /// The analytic grasp's rules as this executor runs them: its pregrasp back-off, lift
+    /// height, squeeze depth and approach start are the ones this ranking predicts, as
+    /// `ExecutorConfig::grasp_rules` makes them from `[executor]`; the rest are the defaults.
+    pub fn grasp_rules(&self) -> GraspRules {
+        let defaults = GraspRules::default();
+        let mut approach_start_rad = defaults.approach_start_rad;
+        approach_start_rad[1] = self.lateral_shoulder_roll_rad;
+        GraspRules {
+            pregrasp_backoff_m: self.pregrasp_backoff_m,
+            lift_height_m: self.lift_height_m,
+            squeeze_depth_m: self.squeeze_depth_m,
+            approach_start_rad,
+            ..defaults
+        }
     }
 }

@@ -172,6 +172,11 @@ impl<'a> Ranker<'a> {
         &self.config
     }
 
+    /// The robot model it predicts the executor with.
+    pub fn robot(&self) -> &'a RobotModel {
+        self.model
+    }
+
     /// The table height it uses for `cloud`, m (None for an empty or non-finite cloud).
     pub fn table_z_m(&self, cloud: &[[f32; 3]]) -> Option<f64> {
         self.context(cloud).ok().map(|c| c.table_z_m)

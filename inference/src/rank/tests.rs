@@ -313,6 +313,42 @@ fn an_empty_or_non_finite_cloud_rejects_everything_and_a_bad_config_is_refused()
     assert!(Ranker::new(&model, bad).is_err());
 }
 
+#[test]
+fn the_grasp_rules_are_the_executors_figures_the_ranking_holds_and_a_bad_roll_is_refused() {
+    // The shipped figures give the executor's own rules (ExecutorConfig::grasp_rules).
+    assert_eq!(RankConfig::default().grasp_rules(), GraspRules::default());
+    let config = RankConfig {
+        pregrasp_backoff_m: 0.06,
+        lift_height_m: 0.12,
+        squeeze_depth_m: 0.04,
+        lateral_shoulder_roll_rad: 0.9,
+        ..RankConfig::default()
+    };
+    let rules = config.grasp_rules();
+    assert_eq!(
+        (
+            rules.pregrasp_backoff_m,
+            rules.lift_height_m,
+            rules.squeeze_depth_m
+        ),
+        (0.06, 0.12, 0.04)
+    );
+    assert_eq!(rules.approach_start_rad[1], 0.9);
+    for roll in [f64::NAN, 3.5, -0.5] {
+        let bad = RankConfig {
+            lateral_shoulder_roll_rad: roll,
+            ..RankConfig::default()
+        };
+        let error = bad
+            .validate()
+            .expect_err("outside the shoulder roll's limits");
+        assert!(
+            error.to_string().contains("lateral_shoulder_roll_rad"),
+            "{error}"
+        );
+    }
+}
+
 /// The sampled goal bdg-inference ranked first on the held-out storage box's camera cloud
 /// (30 × 40 × 25 cm at (0.455, −0.028) m, yaw 15.3°): its left wrist sits on its yaw limit and
 /// the executor's lift, which holds the palm's orientation, needs the wrist roll past its own

@@ -1,7 +1,9 @@
-//! The `[inference]` table of the stack's TOML: how `bdg-inference` samples, ranks and gates.
-//! Command-line options override it.
+//! The `[inference]` table of the stack's TOML: how `bdg-inference` synthesises, samples, ranks
+//! and gates. Command-line options override it.
 
+use std::fmt;
 use std::path::PathBuf;
+use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 use shm_schema::MAX_GRASPS;
@@ -10,10 +12,58 @@ use crate::error::InferenceError;
 use crate::model::Sampler;
 use crate::rank::RankConfig;
 
+/// What makes a cloud's candidates: one switch, so the baseline is the same serving pipeline
+/// (gate, cloud checks, ranking, GraspSet) with only the synthesis swapped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Synthesis {
+    /// The learned model: PointNet++ encoder and the DDPM's sampler (needs a checkpoint).
+    #[default]
+    Ddpm,
+    /// The "without DDPM" baseline: one candidate, the analytic grasp of the cloud's geometry
+    /// (`bdg_model::grasp::analytic_grasp` on `ObjectGeometry::from_cloud`, palms symmetric
+    /// about its centre) with both hands fully open. No checkpoint is loaded.
+    Analytic,
+}
+
+impl Synthesis {
+    /// Its name in the TOML and on the command line.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Synthesis::Ddpm => "ddpm",
+            Synthesis::Analytic => "analytic",
+        }
+    }
+}
+
+impl fmt::Display for Synthesis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Synthesis {
+    type Err = InferenceError;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        match text {
+            "ddpm" => Ok(Synthesis::Ddpm),
+            "analytic" => Ok(Synthesis::Analytic),
+            other => Err(InferenceError::Config(format!(
+                "synthesis = \"{other}\" is neither \"ddpm\" (the learned model) nor \"analytic\" \
+                 (the model-free baseline)"
+            ))),
+        }
+    }
+}
+
 /// How `bdg-inference` serves.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ServeConfig {
+    /// `ddpm` (the learned model) or `analytic` (the baseline without DDPM; `model`, `sampler`,
+    /// `candidates` and `seed` are then unused).
+    pub synthesis: Synthesis,
     /// Checkpoint (`NAME.safetensors`, `NAME.json` beside it); absent: the shipped one
     /// ([`super::shipped_model_path`]).
     pub model: Option<PathBuf>,
@@ -35,6 +85,7 @@ pub struct ServeConfig {
 impl Default for ServeConfig {
     fn default() -> Self {
         ServeConfig {
+            synthesis: Synthesis::Ddpm,
             model: None,
             sampler: "ddim-20".into(),
             candidates: MAX_GRASPS,
@@ -124,5 +175,26 @@ mod tests {
             assert!(error.to_string().contains(field), "{error}");
         }
         assert!(toml::from_str::<ServeConfig>("candidate = 3\n").is_err());
+    }
+
+    #[test]
+    fn the_synthesis_switch_reads_ddpm_by_default_analytic_when_named_and_refuses_others() {
+        assert_eq!(ServeConfig::default().synthesis, Synthesis::Ddpm);
+        let read: ServeConfig = toml::from_str("synthesis = \"analytic\"\n").expect("parses");
+        assert_eq!(read.synthesis, Synthesis::Analytic);
+        let text = toml::to_string(&read).expect("writes");
+        assert!(text.contains("synthesis = \"analytic\""), "{text}");
+        assert!(toml::from_str::<ServeConfig>("synthesis = \"ddim\"\n").is_err());
+        for synthesis in [Synthesis::Ddpm, Synthesis::Analytic] {
+            assert_eq!(
+                synthesis.name().parse::<Synthesis>().expect("parses"),
+                synthesis
+            );
+        }
+        let error = "none".parse::<Synthesis>().expect_err("unknown");
+        assert!(
+            error.to_string().contains("synthesis = \"none\""),
+            "{error}"
+        );
     }
 }

@@ -1,16 +1,18 @@
-//! One cloud → one answer → one `GraspSet`: check the cloud, sample K candidates, rank them,
-//! and write the set. Every failure is an answer flagged invalid with its reason; no pose that
+//! One cloud → one answer → one `GraspSet`: check the cloud, sample K candidates (or make the
+//! analytic baseline's one), rank them, and write the set. Every failure is an answer flagged invalid with its reason; no pose that
 //! is non-finite or outside the joint limits is ever written into a set.
 
 use std::time::{Duration, Instant};
 
+use bdg_model::grasp::GraspRules;
 use rand_chacha::ChaCha8Rng;
 use shm_schema::{
     grasp_flags, validate_goal, CloudStatus, GraspCandidate, GraspSet, GraspSetReason, Header,
     ObjectCloud, DOF, MAX_CLOUD_POINTS, MAX_GRASPS,
 };
 
-use crate::model::{GraspModel, Sampler, MIN_CLOUD_POINTS};
+use super::analytic::analytic_sample;
+use crate::model::{GraspModel, Sample, Sampler, MIN_CLOUD_POINTS};
 use crate::rank::Ranker;
 
 /// A candidate as it goes into the set: finite and inside the joint limits.
@@ -88,29 +90,51 @@ impl Answer {
     }
 }
 
-/// The model (or why there is none), the ranking, the sampler and its generator.
+/// What makes the candidates of one cloud ([`super::config::Synthesis`]). One per process:
+/// the network variant's size does not matter.
+#[allow(clippy::large_enum_variant)]
+enum Method {
+    /// The network (or why there is none), its sampler, candidates per cloud and generator.
+    Ddpm {
+        model: Result<GraspModel, String>,
+        sampler: Sampler,
+        candidates: usize,
+        rng: ChaCha8Rng,
+    },
+    /// The model-free baseline: one analytic grasp of the cloud's geometry, hands open.
+    Analytic { rules: GraspRules },
+}
+
+/// The synthesis (the network, or the analytic baseline) and the ranking its candidates go
+/// through.
 pub struct Synthesiser<'a> {
-    model: Result<GraspModel, String>,
+    method: Method,
     ranker: Ranker<'a>,
-    sampler: Sampler,
-    candidates: usize,
-    rng: ChaCha8Rng,
 }
 
 impl std::fmt::Debug for Synthesiser<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Synthesiser")
-            .field("model", &self.model.as_ref().map(|_| "loaded"))
-            .field("sampler", &self.sampler)
-            .field("candidates", &self.candidates)
-            .finish_non_exhaustive()
+        let mut out = f.debug_struct("Synthesiser");
+        match &self.method {
+            Method::Ddpm {
+                model,
+                sampler,
+                candidates,
+                ..
+            } => out
+                .field("model", &model.as_ref().map(|_| "loaded"))
+                .field("sampler", sampler)
+                .field("candidates", candidates),
+            Method::Analytic { rules } => out.field("analytic", rules),
+        };
+        out.finish_non_exhaustive()
     }
 }
 
 impl<'a> Synthesiser<'a> {
-    /// `model` is the loaded network, or why it could not be loaded (every answer is then
-    /// flagged [`GraspSetReason::ModelUnavailable`]). `candidates` is capped at
-    /// [`MAX_GRASPS`].
+    /// The learned synthesis. `model` is the loaded network, or why it could not be loaded
+    /// (every answer is then flagged [`GraspSetReason::ModelUnavailable`]). `candidates` is
+    /// capped at [`MAX_GRASPS`].
     pub fn new(
         model: Result<GraspModel, String>,
         ranker: Ranker<'a>,
@@ -119,70 +143,79 @@ impl<'a> Synthesiser<'a> {
         rng: ChaCha8Rng,
     ) -> Self {
         Synthesiser {
-            model,
+            method: Method::Ddpm {
+                model,
+                sampler,
+                candidates: candidates.clamp(1, MAX_GRASPS),
+                rng,
+            },
             ranker,
-            sampler,
-            candidates: candidates.clamp(1, MAX_GRASPS),
-            rng,
         }
     }
 
-    /// Whether a model is loaded.
+    /// The "without DDPM" baseline: for each cloud one candidate, the analytic grasp of its
+    /// geometry with the ranking's executor rules ([`crate::rank::RankConfig::grasp_rules`])
+    /// and both hands open, then ranked like a sample. No model.
+    pub fn analytic(ranker: Ranker<'a>) -> Self {
+        Synthesiser {
+            method: Method::Analytic {
+                rules: ranker.config().grasp_rules(),
+            },
+            ranker,
+        }
+    }
+
+    /// Whether a model is loaded (the analytic baseline needs none: false).
     pub fn has_model(&self) -> bool {
-        self.model.is_ok()
+        matches!(&self.method, Method::Ddpm { model: Ok(_), .. })
     }
 
     /// The answer to `cloud`.
     pub fn answer(&mut self, cloud: &ObjectCloud) -> Answer {
-        let model = match &self.model {
-            Ok(model) => model,
-            Err(why) => {
-                return Answer::flagged(
-                    GraspSetReason::ModelUnavailable,
-                    format!("no model: {why}"),
-                )
+        if let Method::Ddpm {
+            model: Err(why), ..
+        } = &self.method
+        {
+            return Answer::flagged(GraspSetReason::ModelUnavailable, format!("no model: {why}"));
+        }
+        let points = match checked_points(cloud) {
+            Ok(points) => points,
+            Err(flagged) => return flagged,
+        };
+        let started = Instant::now();
+        let samples = match &mut self.method {
+            Method::Ddpm {
+                model: Ok(model),
+                sampler,
+                candidates,
+                rng,
+            } => model
+                .prepare(points, rng)
+                .and_then(|prepared| model.sample(&prepared, *candidates, *sampler, rng))
+                .map_err(|error| error.to_string()),
+            // Answered above.
+            Method::Ddpm {
+                model: Err(why), ..
+            } => Err(format!("no model: {why}")),
+            Method::Analytic { rules } => {
+                analytic_sample(self.ranker.robot(), points, rules).map(|sample| vec![sample])
             }
         };
-        if cloud.status != CloudStatus::Valid as u32 {
-            let status = CloudStatus::from_u32(cloud.status)
-                .map_or(format!("unknown status {}", cloud.status), |s| {
-                    format!("{s:?}")
-                });
-            return Answer::flagged(
-                GraspSetReason::CloudFlagged,
-                format!("perception flagged the cloud: {status}"),
-            );
-        }
-        let count = (cloud.count as usize).min(MAX_CLOUD_POINTS);
-        let points = &cloud.points_in_torso[..count];
-        if count < MIN_CLOUD_POINTS {
-            return Answer::flagged(
-                GraspSetReason::CloudTooSmall,
-                format!("{count} points, fewer than the {MIN_CLOUD_POINTS} the model needs"),
-            );
-        }
-        if let Some(index) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
-            return Answer::flagged(
-                GraspSetReason::CloudNonFinite,
-                format!("point {index} = {:?} m is not finite", points[index]),
-            );
-        }
-        let started = Instant::now();
-        let samples = model.prepare(points, &mut self.rng).and_then(|prepared| {
-            model.sample(&prepared, self.candidates, self.sampler, &mut self.rng)
-        });
         let sample_time = started.elapsed();
-        let samples = match samples {
-            Ok(samples) => samples,
-            Err(error) => {
-                return Answer {
-                    sample_time,
-                    ..Answer::flagged(GraspSetReason::SynthesisFailed, error.to_string())
-                }
-            }
-        };
+        match samples {
+            Ok(samples) => self.rank(points, &samples, sample_time),
+            Err(error) => Answer {
+                sample_time,
+                ..Answer::flagged(GraspSetReason::SynthesisFailed, error)
+            },
+        }
+    }
+
+    /// Rank `samples` and keep what may be published, best first, flagging the set when none
+    /// was accepted.
+    fn rank(&self, points: &[[f32; 3]], samples: &[Sample], sample_time: Duration) -> Answer {
         let started = Instant::now();
-        let ranked = self.ranker.rank(points, &samples);
+        let ranked = self.ranker.rank(points, samples);
         let rank_time = started.elapsed();
         let offered: Vec<Offered> = ranked
             .iter()
@@ -237,6 +270,37 @@ impl<'a> Synthesiser<'a> {
             rank_time,
         }
     }
+}
+
+/// The cloud's points, or the flagged answer when it cannot be grasped from: flagged by
+/// perception, fewer than [`MIN_CLOUD_POINTS`] (the network's minimum, kept for the baseline
+/// too so both answer the same clouds), or a non-finite point.
+fn checked_points(cloud: &ObjectCloud) -> Result<&[[f32; 3]], Answer> {
+    if cloud.status != CloudStatus::Valid as u32 {
+        let status = CloudStatus::from_u32(cloud.status)
+            .map_or(format!("unknown status {}", cloud.status), |s| {
+                format!("{s:?}")
+            });
+        return Err(Answer::flagged(
+            GraspSetReason::CloudFlagged,
+            format!("perception flagged the cloud: {status}"),
+        ));
+    }
+    let count = (cloud.count as usize).min(MAX_CLOUD_POINTS);
+    let points = &cloud.points_in_torso[..count];
+    if count < MIN_CLOUD_POINTS {
+        return Err(Answer::flagged(
+            GraspSetReason::CloudTooSmall,
+            format!("{count} points, fewer than the {MIN_CLOUD_POINTS} the model needs"),
+        ));
+    }
+    if let Some(index) = points.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        return Err(Answer::flagged(
+            GraspSetReason::CloudNonFinite,
+            format!("point {index} = {:?} m is not finite", points[index]),
+        ));
+    }
+    Ok(points)
 }
 
 #[cfg(test)]

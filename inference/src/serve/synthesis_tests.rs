@@ -202,3 +202,115 @@ fn a_set_whose_candidates_the_ranking_rejects_carries_them_unflagged_and_is_flag
         Err(shm_schema::ValidationError::SetFlaggedInvalid { .. })
     ));
 }
+
+/// The palms' positions `[left, right]` of a goal by the robot model's FK, torso frame, m.
+fn palms_in_torso(robot: &RobotModel, joints_rad: &[f64; DOF]) -> [Vector3<f64>; 2] {
+    Side::BOTH.map(|side| {
+        let q = bdg_model::arm_q(side, joints_rad);
+        robot.arm(side).palm_pose(&q).translation.vector
+    })
+}
+
+fn centroid(cloud: &ObjectCloud) -> Vector3<f64> {
+    let points = &cloud.points_in_torso[..cloud.count as usize];
+    points
+        .iter()
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .sum::<Vector3<f64>>()
+        / points.len() as f64
+}
+
+#[test]
+fn the_analytic_baseline_answers_a_box_cloud_with_open_hands_and_palms_symmetric_about_it() {
+    let robot = RobotModel::own().expect("robot");
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let mut synthesiser = Synthesiser::analytic(ranker);
+    assert!(!synthesiser.has_model());
+    let cloud = box_cloud(41);
+    let answer = synthesiser.answer(&cloud);
+    assert_eq!(answer.flagged, None, "{answer:#?}");
+    assert_eq!((answer.sampled, answer.offered.len()), (1, 1));
+    let set = filled(&answer, 41);
+    assert_eq!(
+        (set.count, set.cloud_seq, set.header.source),
+        (1, 41, source::INFERENCE)
+    );
+    shm_schema::validate_grasp_set(&set).expect("the executor would take it");
+    let goal = set.candidates[0].joints_rad;
+    assert_ne!(set.candidates[0].flags & grasp_flags::VALID, 0);
+    // Both hands at the open end of every hand joint's range.
+    for side in Side::BOTH {
+        for index in side.hand() {
+            assert_eq!(
+                goal[index],
+                shm_schema::JOINT_LIMITS[index].lower_rad,
+                "{index}"
+            );
+        }
+    }
+    // The palms mirror each other across the cloud's centroid, on its two sides along y.
+    let [left, right] = palms_in_torso(&robot, &goal);
+    let centre = centroid(&cloud);
+    let middle = (left + right) / 2.0;
+    assert!(
+        (middle.xy() - centre.xy()).norm() < 0.01,
+        "palms {left:?} {right:?}, centroid {centre:?}"
+    );
+    assert!((left.z - right.z).abs() < 0.005, "{left:?} {right:?}");
+    assert!(left.y - centre.y > 0.2 && centre.y - right.y > 0.2);
+    assert!(((left.y - centre.y) - (centre.y - right.y)).abs() < 0.005);
+}
+
+#[test]
+fn opening_the_hands_sets_every_hand_joint_open_and_leaves_the_arms() {
+    let closed = [0.4; DOF];
+    let open = crate::serve::analytic::with_hands_open(closed);
+    for side in Side::BOTH {
+        assert!(open[side.arm()].iter().all(|q| *q == 0.4));
+        assert!(open[side.hand()].iter().all(|q| *q == 0.0));
+        // 0 rad is the Inspire's normalised 1: fully open.
+        for (joint, q) in open[side.hand()].iter().enumerate() {
+            assert_eq!(shm_schema::normalised_from_hand_rad(*q, joint), 1.0);
+        }
+    }
+}
+
+#[test]
+fn the_analytic_baseline_flags_small_non_finite_flat_and_unreachable_clouds() {
+    let robot = RobotModel::own().expect("robot");
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let mut synthesiser = Synthesiser::analytic(ranker);
+    let mut small = box_cloud(2);
+    small.count = 40;
+    let mut nan = box_cloud(4);
+    nan.points_in_torso[17][0] = f32::NAN;
+    // The top face alone: no height, so no geometry.
+    let mut flat = box_cloud(5);
+    let top: Vec<[f32; 3]> = flat.points_in_torso[..flat.count as usize]
+        .iter()
+        .copied()
+        .filter(|p| p[2] == 0.25)
+        .collect();
+    flat.points_in_torso[..top.len()].copy_from_slice(&top);
+    flat.count = top.len() as u32;
+    // The box 1.5 m further ahead: out of the arms' reach.
+    let mut far = box_cloud(6);
+    for p in far.points_in_torso[..far.count as usize].iter_mut() {
+        p[0] += 1.5;
+    }
+    for (cloud, reason, words) in [
+        (&small, GraspSetReason::CloudTooSmall, "40 points"),
+        (&nan, GraspSetReason::CloudNonFinite, "point 17"),
+        (&flat, GraspSetReason::SynthesisFailed, "no object geometry"),
+        (&far, GraspSetReason::SynthesisFailed, "no analytic grasp"),
+    ] {
+        let answer = synthesiser.answer(cloud);
+        let (got, detail) = answer.flagged.clone().expect("flagged");
+        assert_eq!(got, reason, "{detail}");
+        assert!(detail.contains(words), "{detail}");
+        let set = filled(&answer, cloud.header.seq);
+        assert_eq!(set.count, 0);
+        assert_eq!(set.invalid_reason, reason as u32);
+        assert!(shm_schema::validate_grasp_set(&set).is_err());
+    }
+}

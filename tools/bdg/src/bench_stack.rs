@@ -52,6 +52,7 @@ impl DemoStacks {
         let mut supervisor = Supervisor::for_bench(log);
         let options = StackOptions {
             prefix,
+            scripted: false,
             model: Some(&self.model),
             sampler: self.sampler.as_deref(),
             scene: None,

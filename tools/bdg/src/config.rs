@@ -157,10 +157,12 @@ impl StackConfig {
         toml::to_string(&table).context("cannot write the stack config")
     }
 
-    /// `[inference]` as bdg-inference gets it: the ranking predicts the executor's planning,
-    /// so its pregrasp back-off, squeeze travel and lift height are the executor's.
+    /// `[inference]` as bdg-inference gets it: the ranking (and the analytic synthesis)
+    /// predicts the executor's planning, so its pregrasp back-off, squeeze travel, lift height
+    /// and approach start are the executor's.
     fn inference_value(&self) -> Result<toml::Value> {
         let mut inference = self.inference.clone();
+        inference.rank.lateral_shoulder_roll_rad = self.executor.lateral_shoulder_roll_rad;
         inference.rank.pregrasp_backoff_m = self.executor.pregrasp_backoff_m;
         inference.rank.squeeze_max_travel_m = self.executor.squeeze_max_travel_m;
         inference.rank.lift_height_m = self.executor.lift_height_m;
@@ -347,6 +349,7 @@ mod tests {
         assert_eq!(inference.candidates, 4);
         assert_eq!(inference.rank.pregrasp_backoff_m, 0.06);
         assert!(handed.contains_key("perception"));
+        assert_eq!(inference.synthesis, bdg_inference::serve::Synthesis::Ddpm);
         // The shipped configuration runs them as two processes.
         let (shipped, _) = StackConfig::load(None).expect("shipped");
         assert!(!shipped.launch.inference_with_perception);

@@ -20,7 +20,7 @@ use shm_schema::{
 
 use crate::config::{check_scene, StackConfig};
 use crate::record::RecorderChild;
-use crate::stack::{self, checked_model, RunDir, StackOptions};
+use crate::stack::{self, learned_model, RunDir, StackOptions};
 use crate::supervisor::Supervisor;
 use crate::trial::{Criterion, Judge};
 use crate::DemoArgs;
@@ -49,6 +49,9 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     // Every input is checked before any process starts: a bad one is one line, exit 2.
     let (mut config, config_name) = StackConfig::load(args.config.as_deref())?;
     apply_disabled(&mut config, &args.disable)?;
+    if let Some(synthesis) = args.synthesis {
+        config.inference.synthesis = synthesis;
+    }
     config.executor.validate()?;
     if let Some(scene) = &args.scene {
         check_scene(scene)?;
@@ -67,7 +70,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
                 .parse::<bdg_inference::Sampler>()
                 .context("bad --sampler")?;
         }
-        Some(checked_model(args.model.as_deref(), &config)?)
+        learned_model(args.model.as_deref(), &config)?
     };
     let pid = std::process::id();
     let prefix = args
@@ -121,6 +124,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     println!("bdg demo: configuration: {config_name}");
     let options = StackOptions {
         prefix: &prefix,
+        scripted: args.scripted,
         model: model_path.as_deref(),
         sampler: args.sampler.as_deref(),
         scene: args.scene.as_deref(),
@@ -135,7 +139,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         "bdg demo: starting {} and {last} ({mode}, services under '{prefix}')",
         names.join(", ")
     );
-    if config.launch.inference_with_perception && model_path.is_some() {
+    if config.launch.inference_with_perception && !args.scripted {
         println!(
             "bdg demo: perception runs inside bdg-inference ([launch] inference_with_perception)"
         );
@@ -145,6 +149,8 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
             "bdg demo: the grasp comes from bdg-inference, model {}",
             path.display()
         );
+    } else if !args.scripted {
+        println!("bdg demo: the grasp comes from bdg-inference, synthesis analytic (no DDPM)");
     }
     for (binary, binary_args) in &processes {
         supervisor.spawn(binary, binary_args)?;

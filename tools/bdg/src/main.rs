@@ -78,6 +78,10 @@ pub struct DemoArgs {
     /// The learned pipeline's sampler: ddim-S or ddpm (default: `[inference] sampler`).
     #[arg(long, value_name = "S")]
     pub sampler: Option<String>,
+    /// What bdg-inference synthesises with: ddpm (the model) or analytic (the baseline without
+    /// DDPM, from the camera's cloud alone, no checkpoint); sets `[inference] synthesis`.
+    #[arg(long, value_name = "ddpm|analytic", conflicts_with = "scripted")]
+    pub synthesis: Option<bdg_inference::serve::Synthesis>,
     /// Stack configuration (launch, rt, executor and perception sections); default: the
     /// repository's config/bdg.toml as shipped, built into bdg (no working directory needed).
     #[arg(long)]

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use bdg_inference::serve::Synthesis;
 
 use crate::config::StackConfig;
 
@@ -13,7 +14,10 @@ use crate::config::StackConfig;
 pub struct StackOptions<'a> {
     /// Service prefix of every process.
     pub prefix: &'a str,
-    /// The learned pipeline's checkpoint; None: the scripted grasp (no bdg-inference).
+    /// The launcher's analytic grasp from the simulator's object: no bdg-inference.
+    pub scripted: bool,
+    /// The checkpoint bdg-inference loads (`--model`); None: none passed, as for
+    /// `[inference] synthesis = "analytic"`, which loads no model ([`learned_model`]).
     pub model: Option<&'a Path>,
     /// The learned pipeline's sampler (None: `[inference] sampler`).
     pub sampler: Option<&'a str>,
@@ -130,21 +134,23 @@ fn pipeline(
     if let Some(core) = launch.perception_core {
         perception_args.extend(["--core".to_string(), core.to_string()]);
     }
-    let Some(model) = options.model else {
+    if options.scripted {
         return if options.no_perception {
             Vec::new()
         } else {
             vec![("bdg-perception", perception_args)]
         };
-    };
+    }
+    // The synthesis (ddpm or the analytic baseline) reaches bdg-inference in its TOML.
     let mut inference_args = vec![
         "--prefix".to_string(),
         options.prefix.to_string(),
         "--config".to_string(),
         run_dir.inference.display().to_string(),
-        "--model".to_string(),
-        model.display().to_string(),
     ];
+    if let Some(model) = options.model {
+        inference_args.extend(["--model".to_string(), model.display().to_string()]);
+    }
     if let Some(sampler) = options.sampler {
         inference_args.extend(["--sampler".to_string(), sampler.to_string()]);
     }
@@ -168,6 +174,22 @@ fn pipeline(
     }
 }
 
+/// The checkpoint bdg-inference needs for `config`'s synthesis: none for the analytic
+/// baseline (which loads no model; an explicit one is refused rather than silently unused),
+/// else [`checked_model`]'s.
+pub fn learned_model(explicit: Option<&Path>, config: &StackConfig) -> Result<Option<PathBuf>> {
+    match config.inference.synthesis {
+        Synthesis::Analytic => match explicit {
+            Some(path) => anyhow::bail!(
+                "--model {}: synthesis analytic (the baseline without DDPM) uses no checkpoint",
+                path.display()
+            ),
+            None => Ok(None),
+        },
+        Synthesis::Ddpm => checked_model(explicit, config).map(Some),
+    }
+}
+
 /// The checkpoint the learned pipeline will run (`explicit`, else `[inference] model`, else
 /// the shipped one), checked now (its JSON read and validated) so that a missing or bad model
 /// stops the launch before any process starts.
@@ -184,4 +206,54 @@ pub fn checked_model(explicit: Option<&Path>, config: &StackConfig) -> Result<Pa
         )
     })?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_analytic_synthesis_starts_bdg_inference_without_a_model_and_says_so_in_its_toml() {
+        let (mut config, _) = StackConfig::load(None).expect("shipped");
+        config.inference.synthesis = Synthesis::Analytic;
+        assert_eq!(learned_model(None, &config).expect("no model needed"), None);
+        let error = learned_model(Some(Path::new("m.safetensors")), &config).expect_err("unused");
+        assert!(
+            format!("{error:#}").contains("uses no checkpoint"),
+            "{error:#}"
+        );
+        let run_dir = RunDir::create(&format!("bdg-stack-test-{}", std::process::id()), &config)
+            .expect("dir");
+        let options = StackOptions {
+            prefix: "bdg-stack-test",
+            scripted: false,
+            model: None,
+            sampler: None,
+            scene: None,
+            urdf: None,
+            lock_step: true,
+            no_perception: false,
+        };
+        let processes = processes(&config, &options, &run_dir);
+        let (_, inference) = processes
+            .iter()
+            .find(|(name, _)| *name == "bdg-inference")
+            .expect("bdg-inference starts");
+        assert!(
+            !inference.iter().any(|arg| arg == "--model"),
+            "{inference:?}"
+        );
+        let text = std::fs::read_to_string(&run_dir.inference).expect("inference.toml");
+        assert!(text.contains("synthesis = \"analytic\""), "{text}");
+        // Scripted: no bdg-inference whatever the synthesis.
+        let scripted = StackOptions {
+            scripted: true,
+            ..options
+        };
+        let names: Vec<&str> = super::processes(&config, &scripted, &run_dir)
+            .iter()
+            .map(|(name, _)| *name)
+            .collect();
+        assert!(!names.contains(&"bdg-inference"), "{names:?}");
+    }
 }
