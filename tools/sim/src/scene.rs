@@ -15,7 +15,9 @@
 //! ```
 //!
 //! All poses are in the torso frame (`torso_link`: x forward, y left, z up). The `[camera]`
-//! section sets the head camera ([`CameraConfig`]: intrinsics, mount, noise, colours).
+//! section sets the head camera ([`CameraConfig`]: intrinsics, mount, noise, colours, and a
+//! calibration error, `calibration_error_xyz_m` / `calibration_error_rpy_rad`: the image is
+//! rendered from a mount that is off while the published `camera_in_torso` stays calibrated).
 
 use std::path::Path;
 

@@ -10,7 +10,9 @@ use shm_schema::{
     ObjectTruth, RgbdFrame, Side, DOF, HAND_DOF, TAXELS_PER_HAND,
 };
 
-use crate::camera::{CameraMount, CameraRenderer, CameraScene, CameraSnapshot, CameraStats};
+use crate::camera::{
+    CameraMount, CameraPoses, CameraRenderer, CameraScene, CameraSnapshot, CameraStats,
+};
 use crate::convert::{from_pose, from_vector, to_wire_pose};
 use crate::error::{CommandError, SimError};
 use crate::object::{build_table, ObjectBody};
@@ -389,13 +391,9 @@ impl SimWorld {
     /// [`Self::camera_depth_truth_m`]). The depth noise of the k-th call is noise frame k.
     /// Allocates only on the first call.
     pub fn render_camera(&mut self, frame: &mut RgbdFrame) -> CameraStats {
-        let camera_in_torso = self.camera_in_torso();
-        self.camera_snapshot.fill(
-            &self.camera_scene,
-            &self.physics,
-            camera_in_torso,
-            self.sim_time_s,
-        );
+        let camera = self.camera_poses();
+        self.camera_snapshot
+            .fill(&self.camera_scene, &self.physics, camera, self.sim_time_s);
         self.camera_snapshot.noise_frame = self.camera.frames_rendered();
         self.camera.render(&self.camera_snapshot, frame)
     }
@@ -415,7 +413,7 @@ impl SimWorld {
         out.fill(
             &self.camera_scene,
             &self.physics,
-            self.camera_in_torso(),
+            self.camera_poses(),
             self.sim_time_s,
         );
     }
@@ -426,8 +424,19 @@ impl SimWorld {
         self.camera.fresh()
     }
 
-    /// The camera's optical frame (z forward, x right, y down) in the torso frame now.
+    /// The camera's calibrated optical frame (z forward, x right, y down) in the torso frame
+    /// now: what its frames publish as `camera_in_torso`.
     pub fn camera_in_torso(&self) -> Isometry3<f64> {
+        self.camera_poses().calibrated_in_torso
+    }
+
+    /// The optical frame the camera really renders from now: [`Self::camera_in_torso`] moved
+    /// by the scene's `[camera] calibration_error_*` (equal to it when there is none).
+    pub fn true_camera_in_torso(&self) -> Isometry3<f64> {
+        self.camera_poses().true_in_torso
+    }
+
+    fn camera_poses(&self) -> CameraPoses {
         let body = self.robot.bodies[self.camera_mount.body].handle;
         let body_pose = self
             .physics
@@ -435,7 +444,7 @@ impl SimWorld {
             .get(body)
             .map(|b| from_pose(b.position()))
             .unwrap_or_else(Isometry3::identity);
-        self.camera_mount.optical_in_torso(&body_pose)
+        self.camera_mount.poses_in_torso(&body_pose)
     }
 
     /// The camera's intrinsics.

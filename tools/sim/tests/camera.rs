@@ -1,6 +1,6 @@
 //! The head camera: what the default scene looks like, that depth back-projects onto the true
-//! surfaces, grazing-angle holes, depth-dependent noise, determinism, occlusion by the arms and
-//! the render time.
+//! surfaces, grazing-angle holes, depth-dependent noise, determinism, occlusion by the arms, a
+//! calibration error perception cannot see, and the render time.
 
 use std::mem::MaybeUninit;
 
@@ -329,6 +329,103 @@ fn a_missing_mount_link_is_an_error() {
         .expect("parses");
     assert_eq!(scene.camera.mount_offset_rpy_rad[1], 0.1);
     assert_eq!(scene.camera.fx_px, CameraConfig::default().fx_px);
+}
+
+/// The default scene without depth noise, its camera off its calibration by `error_xyz_m`.
+fn miscalibrated(error_xyz_m: [f64; 3]) -> SimWorld {
+    let mut scene = SceneConfig::default();
+    scene.camera.depth_noise_per_m = 0.0;
+    scene.camera.calibration_error_xyz_m = error_xyz_m;
+    SimWorld::new(scene).expect("builds")
+}
+
+/// The object's pixels back-projected with the frame's published pose: their centroid, torso
+/// frame, m (what perception, trusting the calibration, would make of them).
+fn object_centroid_seen(world: &SimWorld, frame: &RgbdFrame) -> Vector3<f64> {
+    let pose = camera_pose(frame);
+    let mut sum = Vector3::zeros();
+    let mut count = 0usize;
+    for (i, _) in world
+        .camera_object_mask()
+        .iter()
+        .enumerate()
+        .filter(|(i, &m)| m && frame.depth_mm[*i] > 0)
+    {
+        let p_camera = Point3::from(pixel_ray(frame, i) * (f64::from(frame.depth_mm[i]) / 1000.0));
+        sum += (pose * p_camera).coords;
+        count += 1;
+    }
+    assert!(count > 10_000, "{count} object pixels with a depth");
+    sum / count as f64
+}
+
+#[test]
+fn a_calibration_error_moves_the_image_not_the_published_pose_and_the_object_seems_off_by_it() {
+    let mut calibrated = miscalibrated([0.0; 3]);
+    let mut off = miscalibrated([0.01, 0.0, 0.0]);
+    assert_eq!(
+        calibrated.camera_in_torso(),
+        calibrated.true_camera_in_torso()
+    );
+    let (mut slot_a, mut slot_b) = (frame_slot(), frame_slot());
+    let frame_a = RgbdFrame::zero_in_place(&mut slot_a);
+    let frame_b = RgbdFrame::zero_in_place(&mut slot_b);
+    calibrated.render_camera(frame_a);
+    off.render_camera(frame_b);
+
+    // The published pose is the calibrated one, the same in both; the image is not.
+    assert_eq!(
+        frame_a.camera_in_torso.translation_m,
+        frame_b.camera_in_torso.translation_m
+    );
+    assert_eq!(
+        frame_a.camera_in_torso.rotation_xyzw,
+        frame_b.camera_in_torso.rotation_xyzw
+    );
+    assert_eq!(off.camera_in_torso(), calibrated.camera_in_torso());
+    let differing = (0..IMAGE_PIXELS)
+        .filter(|&i| frame_a.depth_mm[i] != frame_b.depth_mm[i])
+        .count();
+    assert!(differing > 10_000, "{differing} depth pixels differ");
+
+    // The camera really sits 1 cm further along its link's x (its optical z): seen through
+    // the calibration, the object comes 1 cm back towards the torso along that axis.
+    let forward = off.camera_in_torso().rotation * Vector3::z();
+    let moved =
+        off.true_camera_in_torso().translation.vector - off.camera_in_torso().translation.vector;
+    assert!((moved - 0.01 * forward).norm() < 1e-9, "{moved:?}");
+    let shift = object_centroid_seen(&off, frame_b) - object_centroid_seen(&calibrated, frame_a);
+    println!(
+        "seen centroid moved {:.2} mm: {shift:?} (expected {:?})",
+        shift.norm() * 1e3,
+        -0.01 * forward
+    );
+    assert!((0.007..0.013).contains(&shift.norm()), "{shift:?}");
+    assert!(shift.normalize().dot(&-forward) > 0.95, "{shift:?}");
+}
+
+#[test]
+fn the_calibration_error_is_absent_from_a_written_scene_unless_set_and_must_be_finite() {
+    let text = toml::to_string(&SceneConfig::default()).expect("writes");
+    assert!(!text.contains("calibration_error"), "{text}");
+    let scene = SceneConfig::from_toml_str(
+        "[camera]\ncalibration_error_xyz_m = [0.01, 0.0, 0.0]\n\
+         calibration_error_rpy_rad = [0.0, 0.01745, 0.0]\n",
+    )
+    .expect("parses");
+    assert_eq!(scene.camera.calibration_error_xyz_m, [0.01, 0.0, 0.0]);
+    let text = toml::to_string(&scene).expect("writes");
+    let back = SceneConfig::from_toml_str(&text).expect("reads back");
+    assert_eq!(back, scene);
+    let error =
+        SceneConfig::from_toml_str("[camera]\ncalibration_error_rpy_rad = [0.0, nan, 0.0]\n")
+            .expect_err("not finite");
+    assert!(
+        error
+            .to_string()
+            .contains("camera.calibration_error_rpy_rad"),
+        "{error}"
+    );
 }
 
 /// Render time is measured by `cargo run --release -p bdg_sim --example camera_view`, not

@@ -27,7 +27,7 @@ mod render;
 mod snapshot;
 
 pub use render::CameraRenderer;
-pub(crate) use snapshot::CameraMount;
+pub(crate) use snapshot::{CameraMount, CameraPoses};
 pub use snapshot::{CameraScene, CameraSnapshot};
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
@@ -56,6 +56,17 @@ pub struct CameraConfig {
     /// Extra rotation of the camera about the mount link's own axes, roll, pitch, yaw (URDF
     /// convention), rad: a negative pitch tilts the camera up.
     pub mount_offset_rpy_rad: [f64; 3],
+    /// How far the camera really sits from its calibrated mount (the mount link and the
+    /// `mount_offset_*` above), in that mounted camera's own link axes (x forward, y left,
+    /// z up), m. The image is rendered from the true frame, mount × this error, while the
+    /// frame's `camera_in_torso` stays the calibrated pose: the error is one perception
+    /// cannot see (robustness: "the camera's mount off by 1 cm and 1°"). Zero when absent.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub calibration_error_xyz_m: [f64; 3],
+    /// The calibration error's rotation about those axes, roll, pitch, yaw (URDF convention),
+    /// rad, applied after its translation. Zero when absent.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub calibration_error_rpy_rad: [f64; 3],
     /// Nearest valid depth, m (a D435 at 640×480 sees nothing closer than about 0.17 m).
     pub min_range_m: f64,
     /// Farthest valid depth, m.
@@ -91,6 +102,8 @@ impl Default for CameraConfig {
             mount_link: "camera_link".to_owned(),
             mount_offset_xyz_m: [0.0; 3],
             mount_offset_rpy_rad: [0.0; 3],
+            calibration_error_xyz_m: [0.0; 3],
+            calibration_error_rpy_rad: [0.0; 3],
             min_range_m: 0.17,
             max_range_m: 4.0,
             depth_noise_per_m: 0.0015,
@@ -127,6 +140,8 @@ impl CameraConfig {
         for (field, values) in [
             ("mount_offset_xyz_m", &self.mount_offset_xyz_m),
             ("mount_offset_rpy_rad", &self.mount_offset_rpy_rad),
+            ("calibration_error_xyz_m", &self.calibration_error_xyz_m),
+            ("calibration_error_rpy_rad", &self.calibration_error_rpy_rad),
             ("light_dir_in_torso", &self.light_dir_in_torso),
         ] {
             if let Some(v) = values.iter().find(|v| !v.is_finite()) {
@@ -184,6 +199,12 @@ impl CameraConfig {
             cy: self.cy_px,
         }
     }
+}
+
+/// A perfect calibration is left out of a written scene, so scene files written before the
+/// calibration error existed stay as they were.
+fn is_zero(values: &[f64; 3]) -> bool {
+    values.iter().all(|v| *v == 0.0)
 }
 
 /// Rotation of the optical frame (z forward, x right, y down) in the camera link's frame

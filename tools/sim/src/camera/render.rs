@@ -129,7 +129,8 @@ impl CameraRenderer {
         self.depth_truth_m.fill(f32::INFINITY);
         self.kind.fill(Kind::Nothing);
 
-        let camera_in_torso = &snapshot.camera_in_torso;
+        // Rendered from where the camera is; published as where its calibration says it is.
+        let camera_in_torso = &snapshot.true_camera_in_torso;
         let camera = to_pose(camera_in_torso);
         let light =
             camera_in_torso.rotation.inverse() * Vector3::from(self.config.light_dir_in_torso);
@@ -150,7 +151,7 @@ impl CameraRenderer {
         frame.width = IMAGE_WIDTH as u32;
         frame.height = IMAGE_HEIGHT as u32;
         frame.intrinsics = self.config.intrinsics();
-        frame.camera_in_torso = to_wire_pose(camera_in_torso);
+        frame.camera_in_torso = to_wire_pose(&snapshot.camera_in_torso);
         self.frames_rendered += 1;
         stats
     }

@@ -113,7 +113,11 @@ pub struct CameraSnapshot {
     pub noise_frame: u64,
     /// Simulated time of the instant, s.
     pub sim_time_s: f64,
+    /// The calibrated optical frame: what the frame publishes.
     pub(crate) camera_in_torso: Isometry3<f64>,
+    /// The optical frame the image is rendered from (the calibrated one × the calibration
+    /// error).
+    pub(crate) true_camera_in_torso: Isometry3<f64>,
     pub(crate) scene: CameraScene,
     /// One per collider of `scene`, in its order.
     pub(crate) poses: Vec<ColliderPose>,
@@ -128,6 +132,7 @@ impl CameraSnapshot {
             noise_frame: 0,
             sim_time_s: 0.0,
             camera_in_torso: Isometry3::identity(),
+            true_camera_in_torso: Isometry3::identity(),
             scene: scene.clone(),
             poses: vec![
                 ColliderPose {
@@ -139,13 +144,13 @@ impl CameraSnapshot {
         }
     }
 
-    /// Takes the colliders' poses from `physics` (and `camera_in_torso`): allocates only when
-    /// the snapshot was made for another scene.
+    /// Takes the colliders' poses from `physics` (and the camera's, calibrated and true):
+    /// allocates only when the snapshot was made for another scene.
     pub(crate) fn fill(
         &mut self,
         scene: &CameraScene,
         physics: &PhysicsWorld,
-        camera_in_torso: Isometry3<f64>,
+        camera: CameraPoses,
         sim_time_s: f64,
     ) {
         if !self.scene.same_as(scene) {
@@ -163,44 +168,77 @@ impl CameraSnapshot {
                 },
             };
         }
-        self.camera_in_torso = camera_in_torso;
+        self.camera_in_torso = camera.calibrated_in_torso;
+        self.true_camera_in_torso = camera.true_in_torso;
         self.sim_time_s = sim_time_s;
     }
 
-    /// The camera's optical frame (z forward, x right, y down) in the torso frame.
+    /// The camera's calibrated optical frame (z forward, x right, y down) in the torso frame:
+    /// what the frame publishes as `camera_in_torso`.
     pub fn camera_in_torso(&self) -> Isometry3<f64> {
         self.camera_in_torso
     }
+
+    /// The optical frame the image is rendered from: [`Self::camera_in_torso`] unless the
+    /// scene has a calibration error.
+    pub fn true_camera_in_torso(&self) -> Isometry3<f64> {
+        self.true_camera_in_torso
+    }
 }
 
-/// Where the camera sits: the robot body it rides on and its optical frame on that body.
+/// The camera's optical frame in the torso frame at one instant, as calibrated and as it is.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct CameraPoses {
+    /// Where the calibration says it is (published).
+    pub(crate) calibrated_in_torso: Isometry3<f64>,
+    /// Where it is (rendered from).
+    pub(crate) true_in_torso: Isometry3<f64>,
+}
+
+/// Where the camera sits: the robot body it rides on and its optical frame on that body, as
+/// calibrated and as it really is.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct CameraMount {
     /// Robot body the camera is mounted on (its colliders are the shell around the camera).
     pub(crate) body: usize,
-    /// The optical frame in the mount body's frame.
+    /// The calibrated optical frame in the mount body's frame.
     optical_in_body: Isometry3<f64>,
+    /// The true optical frame in the mount body's frame (the calibration error applied).
+    true_optical_in_body: Isometry3<f64>,
+}
+
+/// A translation then a roll-pitch-yaw rotation (URDF convention).
+fn xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Isometry3<f64> {
+    let [x, y, z] = xyz;
+    let [roll, pitch, yaw] = rpy;
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+    )
 }
 
 impl CameraMount {
     /// A camera on robot body `body`, whose mount link sits at `link_in_body`, offset as
-    /// `config` says.
+    /// `config` says; really off its calibration by `config`'s calibration error.
     pub(crate) fn new(config: &CameraConfig, body: usize, link_in_body: Isometry3<f64>) -> Self {
-        let [x, y, z] = config.mount_offset_xyz_m;
-        let [roll, pitch, yaw] = config.mount_offset_rpy_rad;
-        let offset = Isometry3::from_parts(
-            Translation3::new(x, y, z),
-            UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+        let offset = xyz_rpy(config.mount_offset_xyz_m, config.mount_offset_rpy_rad);
+        let error = xyz_rpy(
+            config.calibration_error_xyz_m,
+            config.calibration_error_rpy_rad,
         );
         let optical = Isometry3::from_parts(Translation3::identity(), optical_in_link());
         CameraMount {
             body,
             optical_in_body: link_in_body * offset * optical,
+            true_optical_in_body: link_in_body * offset * error * optical,
         }
     }
 
-    /// The optical frame in the torso frame, given the mount body's pose.
-    pub(crate) fn optical_in_torso(&self, mount_body_in_torso: &Isometry3<f64>) -> Isometry3<f64> {
-        mount_body_in_torso * self.optical_in_body
+    /// The optical frame in the torso frame, calibrated and true, given the mount body's pose.
+    pub(crate) fn poses_in_torso(&self, mount_body_in_torso: &Isometry3<f64>) -> CameraPoses {
+        CameraPoses {
+            calibrated_in_torso: mount_body_in_torso * self.optical_in_body,
+            true_in_torso: mount_body_in_torso * self.true_optical_in_body,
+        }
     }
 }
