@@ -439,11 +439,23 @@ fn a_goal_whose_squeeze_meets_nothing_is_rejected() {
     let slab = box_cloud_of_height(0.04);
     let ranked = rank(&model, &slab, &[sample(good)], &RankConfig::default()).expect("config");
     let why = rejection_of(&ranked, 0);
-    assert!(why.contains("meets the object nowhere along the squeeze"), "{why}");
+    assert!(
+        why.contains("meets the object nowhere along the squeeze"),
+        "{why}"
+    );
     let terms = ranked[0].terms.expect("measured");
-    assert!(terms.squeeze_contact_m.iter().any(|m| m.is_infinite()), "{terms:?}");
+    assert!(
+        terms.squeeze_contact_m.iter().any(|m| m.is_infinite()),
+        "{terms:?}"
+    );
     // On the box it grasps, each hand meets it within a few centimetres.
-    let ranked = rank(&model, &box_cloud(), &[sample(good)], &RankConfig::default()).unwrap();
+    let ranked = rank(
+        &model,
+        &box_cloud(),
+        &[sample(good)],
+        &RankConfig::default(),
+    )
+    .unwrap();
     assert!(ranked[0].accepted(), "{:?}", ranked[0].rejection);
     let contact = ranked[0].terms.expect("measured").squeeze_contact_m;
     assert!(contact.iter().all(|m| *m < 0.05), "{contact:?}");

@@ -238,6 +238,7 @@ mod tests {
             urdf: None,
             lock_step: true,
             no_perception: false,
+            external_cloud: false,
         };
         let processes = processes(&config, &options, &run_dir);
         let (_, inference) = processes

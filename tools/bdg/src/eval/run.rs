@@ -9,6 +9,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use bdg_inference::serve::Synthesis;
 use bdg_model::RobotModel;
 use bdg_sim::SimWorld;
 use shm_schema::ports::open_node;
@@ -114,7 +115,12 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
 
     let options = StackOptions {
         prefix: &prefix,
-        model: Some(context.model),
+        scripted: false,
+        // The baseline without DDPM loads no checkpoint.
+        model: match config.inference.synthesis {
+            Synthesis::Ddpm => Some(context.model),
+            Synthesis::Analytic => None,
+        },
         sampler: None,
         scene: Some(&scene_path),
         urdf: None,

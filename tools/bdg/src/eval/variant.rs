@@ -3,6 +3,7 @@
 //! gives, the object's physics — never a copy of the pipeline.
 
 use anyhow::{bail, Result};
+use bdg_inference::serve::Synthesis;
 use bdg_sim::SceneConfig;
 
 use crate::config::StackConfig;
@@ -43,6 +44,8 @@ pub struct Variant {
     pub sampler: Option<&'static str>,
     /// Candidates per cloud instead of `[inference] candidates`.
     pub candidates: Option<usize>,
+    /// Where the grasp comes from instead of `[inference] synthesis`.
+    pub synthesis: Option<Synthesis>,
     /// The cloud is the object's whole surface, published by the evaluator in perception's
     /// place (an oracle: what no single camera view gives).
     pub full_observation: bool,
@@ -57,6 +60,7 @@ const fn variant(name: &'static str, about: &'static str) -> Variant {
         stages_off: &[],
         sampler: None,
         candidates: None,
+        synthesis: None,
         full_observation: false,
         perturbation: Perturbation::NONE,
     }
@@ -78,6 +82,13 @@ pub const VARIANTS: &[Variant] = &[
     Variant {
         stages_off: &["approach"],
         ..variant("no_planning", "without motion planning (straight from q0 to q*)")
+    },
+    Variant {
+        synthesis: Some(Synthesis::Analytic),
+        ..variant(
+            "no_ddpm",
+            "without DDPM: palms symmetric about the cloud's centroid, hands open (analytic, from the cloud only)",
+        )
     },
     Variant {
         full_observation: true,
@@ -184,6 +195,9 @@ impl Variant {
         if let Some(candidates) = self.candidates {
             config.inference.candidates = candidates;
         }
+        if let Some(synthesis) = self.synthesis {
+            config.inference.synthesis = synthesis;
+        }
         config.inference.seed = seed;
         if self.full_observation {
             // The cloud comes from the evaluator: no perception inside bdg-inference either.
@@ -201,13 +215,12 @@ impl Variant {
         scene.object.friction *= p.friction_factor;
         scene.object.mass_kg *= p.mass_factor;
         if let Some((offset_m, angle_deg)) = p.camera_error {
-            // Along the optical axis's sideways and down directions at once, and a turn about
-            // both: an error of the stated size that moves the cloud, not one along the view.
+            // Along the camera link's left and up axes at once (across the view, not along it),
+            // and a turn about both: an error of the stated size that moves the cloud.
             let each_m = offset_m / 2f64.sqrt();
             let each_rad = angle_deg.to_radians() / 2f64.sqrt();
-            let _ = (each_m, each_rad); // CALIB
-                                        // scene.camera.calibration_error_xyz_m = [0.0, each_m, each_m];
-                                        // scene.camera.calibration_error_rpy_rad = [0.0, each_rad, each_rad];
+            scene.camera.calibration_error_xyz_m = [0.0, each_m, each_m];
+            scene.camera.calibration_error_rpy_rad = [0.0, each_rad, each_rad];
         }
         scene.validate()?;
         Ok(())
@@ -254,6 +267,12 @@ mod tests {
         assert!(!config.executor.stages.squeeze && config.executor.stages.finger_close);
         assert_eq!(config.inference.seed, 7);
         let mut config = base.clone();
+        by_name("no_ddpm")
+            .unwrap()
+            .apply_to_config(&mut config, 7)
+            .unwrap();
+        assert_eq!(config.inference.synthesis, Synthesis::Analytic);
+        let mut config = base.clone();
         by_name("best_of_1")
             .unwrap()
             .apply_to_config(&mut config, 7)
@@ -272,8 +291,14 @@ mod tests {
             (scene.camera.depth_noise_per_m - 2.0 * base_scene.camera.depth_noise_per_m).abs()
                 < 1e-12
         );
-        // CALIB let offset: f64 = scene.camera.calibration_error_xyz_m.iter().map(|v| v * v).sum::<f64>().sqrt();
-        // CALIB assert!((offset - 0.01).abs() < 1e-12, "{offset}");
+        let offset: f64 = scene
+            .camera
+            .calibration_error_xyz_m
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
+        assert!((offset - 0.01).abs() < 1e-12, "{offset}");
         let mut scene = base_scene.clone();
         by_name("full")
             .unwrap()
