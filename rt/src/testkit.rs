@@ -11,7 +11,8 @@
 //! - once both palms press and rise, the object comes along ([`FakeObject::anchored`] keeps it on
 //!   the table instead) and its weight hangs from the palms: the arm joint torques become
 //!   `-Jᵀ w` for `w` = half the weight down at each palm, as a real arm's torque sensing reads;
-//! - [`FakeRobot::drop_object`] lets it fall out (a slip).
+//! - [`FakeRobot::drop_object`] lets it fall out; [`FakeRobot::finger_drag_n`] adds a force to
+//!   every closing finger, as an object sliding down through the fingers drags them (a slip).
 
 use bdg_model::grasp::{analytic_grasp, GraspError, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel, ARM_JOINTS};
@@ -65,6 +66,8 @@ pub struct FakeRobot {
     pub stuck_finger: Option<usize>,
     /// Every taxel reads 0 (dead pads).
     pub dead_pads: bool,
+    /// Added to every closing finger's force, N (a slipping object drags the fingers).
+    pub finger_drag_n: f64,
     blocked: [bool; 2],
     /// Commanded palm height when both palms first pressed the object, m.
     grip_z_m: Option<f64>,
@@ -84,6 +87,7 @@ impl FakeRobot {
             contact_angle_rad: 0.6,
             stuck_finger: None,
             dead_pads: false,
+            finger_drag_n: 0.0,
             blocked: [false; 2],
             grip_z_m: None,
             object_lift_m: 0.0,
@@ -184,7 +188,7 @@ impl FakeRobot {
             for actuator in 0..5 {
                 let angle = self.position_rad[side.hand().start + actuator];
                 sense.force_n[side.index()][actuator] =
-                    (20.0 * (angle - self.contact_angle_rad)).max(0.0);
+                    (20.0 * (angle - self.contact_angle_rad)).max(0.0) + self.finger_drag_n;
             }
             let taxels = &mut sense.tactile[side.index()];
             taxels.fill(0);

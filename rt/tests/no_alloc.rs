@@ -4,7 +4,8 @@
 //! once the loop is warm — through every executor state: the stand-in robot
 //! (`bdg_rt::testkit`) blocks the palms at the box's faces, raises finger forces and palm
 //! contact on touch, carries the box's weight, drops it on request, so the lock-step test runs
-//! Idle → … → Done, then Failed (the box slipped out), then Fault (an operator abort).
+//! Idle → … → Hold (where the box drags the fingers: a slip recovery re-squeezes and re-closes)
+//! → Done, then Failed (the box slipped out), then Fault (an operator abort).
 //!
 //! "Zero allocations" means: no call reaches the system allocator from the loop's thread.
 //! iceoryx2 0.10 allocates one 48-byte block per loaned sample; `bdg-rt` (and this test) serve
@@ -277,8 +278,9 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
         "lock-step command answers the state"
     );
 
-    // The script, decided by what the executor reports: a goal; at Done the box slips out
-    // (→ Failed); Rearm; a second goal; an operator abort in its hold (→ Fault); Rearm.
+    // The script, decided by what the executor reports: a goal; in its hold the box drags the
+    // fingers (→ a slip recovery); at Done the box slips out (→ Failed); Rearm; a second goal;
+    // an operator abort in its hold (→ Fault); Rearm.
     let mut visited = [false; ExecutorState::ALL.len()];
     let (sent, measured) = measure(|| {
         let mut sent = Sent::default();
@@ -291,6 +293,10 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
                     set.header = Header::now(sent.goals, source::LAUNCHER);
                     robot.grasp.publish(&set).expect("publish goal");
                 }
+                Some(ExecutorState::Hold) if sent.goals == 1 && sent.drags == 0 => {
+                    sent.drags += 1;
+                    robot.fake.finger_drag_n = 2.0;
+                }
                 Some(ExecutorState::Done) if sent.drops == 0 => {
                     sent.drops += 1;
                     robot.fake.drop_object();
@@ -302,6 +308,7 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
                 Some(ExecutorState::Failed | ExecutorState::Fault) if sent.rearms < sent.goals => {
                     sent.rearms += 1;
                     robot.fake.restore_object();
+                    robot.fake.finger_drag_n = 0.0;
                     robot.send_operator(sent.operator_seq(), OperatorCommandKind::Rearm);
                 }
                 _ => {}
@@ -310,6 +317,7 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
             if let Some(state) = ExecutorState::from_u32(robot.last_status.state) {
                 visited[state as usize] = true;
             }
+            sent.recoveries = sent.recoveries.max(robot.last_status.slip_recoveries);
         }
         sent
     });
@@ -339,6 +347,7 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
         (2, 1, 1, 2),
         "{sent:?}"
     );
+    assert_eq!((sent.drags, sent.recoveries), (1, 1), "{sent:?}");
     for state in ExecutorState::ALL {
         assert!(
             visited[state as usize],
@@ -357,6 +366,8 @@ const CYCLES: u64 = 1500;
 #[derive(Debug, Default, Clone, Copy)]
 struct Sent {
     goals: u64,
+    drags: u64,
+    recoveries: u32,
     drops: u64,
     aborts: u64,
     rearms: u64,

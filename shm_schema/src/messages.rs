@@ -273,8 +273,9 @@ pub struct ExecutorStatus {
     pub cpu_core: i32,
     /// 1 when mlockall succeeded.
     pub memory_locked: u32,
-    /// Keeps the layout explicit; always 0.
-    pub reserved: u32,
+    /// Slip recoveries the executor started in the current grasp (re-squeeze and re-close in
+    /// the hold; 0 when slip recovery is off).
+    pub slip_recoveries: u32,
 }
 
 /// Most grasp candidates in one set.

@@ -83,11 +83,14 @@ pub enum ReasonCode {
     /// A grasp set was flagged invalid by its producer as a whole (`value` = its
     /// `GraspSetReason` as a number: why the producer has no candidate to offer).
     GraspSetFlaggedInvalid = 25,
+    /// In the hold the object kept slipping after the executor's recoveries (re-squeeze and
+    /// re-close): it is on its way out (`value` = recoveries made, `limit` = the most allowed).
+    LostLoadSlipping = 26,
 }
 
 impl ReasonCode {
     /// Every code, in wire order.
-    pub const ALL: [ReasonCode; 26] = {
+    pub const ALL: [ReasonCode; 27] = {
         use ReasonCode::*;
         [
             None,
@@ -116,6 +119,7 @@ impl ReasonCode {
             NoLoadRelaxed,
             NoLoadSlid,
             GraspSetFlaggedInvalid,
+            LostLoadSlipping,
         ]
     };
 
@@ -134,6 +138,7 @@ impl ReasonCode {
                 | ReasonCode::NoLoadSlid
                 | ReasonCode::LostLoad
                 | ReasonCode::LostLoadWeight
+                | ReasonCode::LostLoadSlipping
         )
     }
 }
@@ -324,6 +329,11 @@ impl core::fmt::Display for Reason {
                 f,
                 "load lost: the palms carry {value:.1} N, below {limit:.1} N"
             ),
+            ReasonCode::LostLoadSlipping => write!(
+                f,
+                "load lost: the object kept slipping after {value:.0} recoveries (at most \
+                 {limit:.0} recoveries)"
+            ),
             ReasonCode::CandidateFlaggedInvalid => {
                 write!(f, "candidate {value:.0} is flagged invalid by its producer")
             }
@@ -395,6 +405,7 @@ mod tests {
                 | ReasonCode::NoLoadRelaxed => &[" N"],
                 ReasonCode::BadCount => &["candidates"],
                 ReasonCode::RearmRefused => &["cycles"],
+                ReasonCode::LostLoadSlipping => &["recoveries"],
                 _ => &[],
             }
         };

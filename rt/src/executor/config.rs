@@ -3,6 +3,8 @@
 use bdg_model::grasp::GraspRules;
 use serde::{Deserialize, Serialize};
 
+use super::slip::MAX_WINDOW_CYCLES;
+
 /// Which stages run. Switching one off is how the ablations are run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
@@ -103,6 +105,30 @@ pub struct ExecutorConfig {
     /// fraction of how far it did when the lift began (palms that slid along an object that
     /// stayed down lose their grip).
     pub load_grip_kept_fraction: f64,
+    /// Slip recovery in the hold (`slip.rs`): on a detected slip the palms squeeze further in
+    /// and the fingers close harder, at most `slip_max_recoveries` times; off, the hold only
+    /// watches the load (the ablation `--disable slip_recovery`).
+    pub slip_recovery: bool,
+    /// Slip: a hand's closing-finger forces (sum of the five) rising by more than this over
+    /// `slip_window_cycles` is the object dragging the fingers down, N.
+    pub slip_finger_rise_n: f64,
+    /// Slip: the window of that rise, cycles (at most [`MAX_WINDOW_CYCLES`]).
+    pub slip_window_cycles: u32,
+    /// Slip: the palms held apart this much less than when the hold (or the last recovery)
+    /// began is the object sliding out from between them, m.
+    pub slip_grip_loss_m: f64,
+    /// Slip: consecutive cycles of a cue before it counts.
+    pub slip_check_cycles: u32,
+    /// Recovery: each palm's command moves this much further toward the other one, m (within
+    /// what the squeeze left of `squeeze_max_travel_m`).
+    pub slip_resqueeze_m: f64,
+    /// Recovery: palm speed of that re-squeeze, m/s.
+    pub slip_resqueeze_speed_mps: f64,
+    /// Recovery: each closing finger closes further until its force exceeds this, N (below
+    /// `force_ceiling_n`).
+    pub slip_regrip_force_n: f64,
+    /// Recovery: at most this many per grasp; a load lost after them is reported as lost.
+    pub slip_max_recoveries: u32,
     /// Robot state whose seq has not advanced for this many cycles is stale (fault).
     pub stale_cycles: u32,
     /// Measured joints may exceed their limits by this before the executor faults, rad.
@@ -148,6 +174,15 @@ impl Default for ExecutorConfig {
             load_min_held_apart_m: 0.015,
             load_relax_fraction: 0.85,
             load_grip_kept_fraction: 0.8,
+            slip_recovery: true,
+            slip_finger_rise_n: 0.6,
+            slip_window_cycles: 3,
+            slip_grip_loss_m: 0.002,
+            slip_check_cycles: 1,
+            slip_resqueeze_m: 0.015,
+            slip_resqueeze_speed_mps: 0.15,
+            slip_regrip_force_n: 6.0,
+            slip_max_recoveries: 2,
             stale_cycles: 2,
             measured_limit_tolerance_rad: 0.1,
             step_bound_fraction: 0.5,
@@ -188,7 +223,7 @@ impl ExecutorConfig {
 
     /// Every number finite and in its range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let positive: [(&'static str, f64); 17] = [
+        let positive: [(&'static str, f64); 21] = [
             ("period_s", self.period_s),
             ("palm_speed_fast_mps", self.palm_speed_fast_mps),
             ("palm_speed_slow_mps", self.palm_speed_slow_mps),
@@ -209,6 +244,10 @@ impl ExecutorConfig {
             ("step_bound_fraction", self.step_bound_fraction),
             ("differential_ik_damping", self.differential_ik_damping),
             ("stage_timeout_s", self.stage_timeout_s),
+            ("slip_finger_rise_n", self.slip_finger_rise_n),
+            ("slip_grip_loss_m", self.slip_grip_loss_m),
+            ("slip_resqueeze_speed_mps", self.slip_resqueeze_speed_mps),
+            ("slip_regrip_force_n", self.slip_regrip_force_n),
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
@@ -219,7 +258,7 @@ impl ExecutorConfig {
                 });
             }
         }
-        let non_negative: [(&'static str, f64); 8] = [
+        let non_negative: [(&'static str, f64); 9] = [
             ("lateral_shoulder_roll_rad", self.lateral_shoulder_roll_rad),
             ("pregrasp_backoff_m", self.pregrasp_backoff_m),
             ("squeeze_min_gap_m", self.squeeze_min_gap_m),
@@ -231,6 +270,7 @@ impl ExecutorConfig {
             ("hold_s", self.hold_s),
             ("load_min_n", self.load_min_n),
             ("load_min_held_apart_m", self.load_min_held_apart_m),
+            ("slip_resqueeze_m", self.slip_resqueeze_m),
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -270,6 +310,8 @@ impl ExecutorConfig {
             ("stale_cycles", self.stale_cycles),
             ("squeeze_still_cycles", self.squeeze_still_cycles),
             ("load_check_cycles", self.load_check_cycles),
+            ("slip_window_cycles", self.slip_window_cycles),
+            ("slip_check_cycles", self.slip_check_cycles),
         ] {
             if value == 0 {
                 return Err(ConfigError {
@@ -278,6 +320,20 @@ impl ExecutorConfig {
                     expected: "at least 1",
                 });
             }
+        }
+        if self.slip_window_cycles > MAX_WINDOW_CYCLES {
+            return Err(ConfigError {
+                name: "slip_window_cycles",
+                value: f64::from(self.slip_window_cycles),
+                expected: "at most 8 cycles (the history the slip check keeps)",
+            });
+        }
+        if self.slip_regrip_force_n >= self.force_ceiling_n {
+            return Err(ConfigError {
+                name: "slip_regrip_force_n",
+                value: self.slip_regrip_force_n,
+                expected: "below force_ceiling_n, or a recovery would fault on the ceiling",
+            });
         }
         for (name, value) in [
             ("load_lost_fraction", self.load_lost_fraction),
@@ -342,5 +398,22 @@ mod tests {
             ..ExecutorConfig::default()
         };
         assert_eq!(config.validate().expect_err("negative").name, "hold_s");
+    }
+
+    #[test]
+    fn a_regrip_at_the_ceiling_or_a_window_past_the_history_is_rejected() {
+        let config = ExecutorConfig {
+            slip_regrip_force_n: 25.0,
+            ..ExecutorConfig::default()
+        };
+        let error = config.validate().expect_err("regrip at the ceiling");
+        assert_eq!(error.name, "slip_regrip_force_n");
+        let config = ExecutorConfig {
+            slip_window_cycles: MAX_WINDOW_CYCLES + 1,
+            ..ExecutorConfig::default()
+        };
+        let error = config.validate().expect_err("window too long");
+        assert_eq!(error.name, "slip_window_cycles");
+        assert!(error.to_string().contains("at most 8"), "{error}");
     }
 }

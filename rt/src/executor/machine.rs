@@ -1,6 +1,7 @@
 //! The grasp state machine: the executor's state, one cycle (`step`), and the transitions into
 //! Fault and Failed. The stages themselves are in `stages.rs`, the intake of robot state in
-//! `ingest.rs`, goals and operator commands in `goals.rs`, the load check in `load.rs`. Every
+//! `ingest.rs`, goals and operator commands in `goals.rs`, the load check in `load.rs`, the slip
+//! check and its recovery in `slip.rs` and `recovery.rs`. Every
 //! outgoing command goes through the [`SafetyEnvelope`]. No allocation, no I/O, no clock: time
 //! is the cycle count × period.
 
@@ -15,7 +16,9 @@ use super::goals::PendingGoal;
 use super::ingest::StreamFreshness;
 use super::load::LoadMonitor;
 use super::plan::{GraspPlan, Segment};
+use super::recovery::SlipRecovery;
 use super::safety::SafetyEnvelope;
+use super::slip::SlipDetector;
 use super::{CommandOut, Observation};
 use bdg_model::{ArmChain, RobotModel};
 
@@ -96,6 +99,8 @@ pub struct Executor {
     pub(super) carried_load_n: f64,
     pub(super) palms_held_apart_m: f64,
     pub(super) palms_held_apart_at_lift_m: f64,
+    pub(super) slip: SlipDetector,
+    pub(super) recovery: SlipRecovery,
 
     // Health.
     pub(super) late_wake_excused: bool,
@@ -152,6 +157,8 @@ impl Executor {
             carried_load_n: 0.0,
             palms_held_apart_m: 0.0,
             palms_held_apart_at_lift_m: 0.0,
+            slip: SlipDetector::new(),
+            recovery: SlipRecovery::NONE,
             late_wake_excused: false,
             fault: Reason::NONE,
             last_rejection: Reason::NONE,
@@ -243,6 +250,7 @@ impl Executor {
         status.palm_contact_raw = self.palm_contact_raw.map(u32::from);
         status.carried_load_n = self.carried_load_n;
         status.palms_held_apart_m = self.palms_held_apart_m;
+        status.slip_recoveries = self.recovery.count;
     }
 
     /// One control cycle.
@@ -446,6 +454,7 @@ impl Executor {
         self.segment_started_cycle = self.cycle;
         self.squeeze = [SqueezeProgress::IDLE; 2];
         self.load = LoadMonitor::new();
+        self.recovery = SlipRecovery::NONE;
         if plan.approach_segments > 0 {
             self.enter(ExecutorState::Approach);
         } else {
@@ -462,6 +471,7 @@ impl Executor {
             ExecutorState::Squeeze => self.begin_squeeze(),
             ExecutorState::FingerClose => self.finger_done = [[false; 5]; 2],
             ExecutorState::Lift => self.begin_lift(),
+            ExecutorState::Hold => self.slip.restart(),
             ExecutorState::Idle => {
                 self.carried_load_n = 0.0;
                 self.palms_held_apart_m = 0.0;

@@ -4,7 +4,8 @@
 //!
 //! States follow the paper: Idle → Approach (q0→q1→q2) → Insert (q2→q*) → HandPreshape →
 //! Squeeze → FingerClose → Lift → Hold → Done, with Fault reachable from every state, and
-//! Failed when the lift or the hold finds that the object is not carried (`load.rs`).
+//! Failed when the lift or the hold finds that the object is not carried (`load.rs`). In the hold
+//! a load that starts to slip is squeezed harder (`slip.rs`, `recovery.rs`).
 
 mod config;
 mod goals;
@@ -12,7 +13,9 @@ mod ingest;
 pub mod load;
 mod machine;
 mod plan;
+mod recovery;
 mod safety;
+pub mod slip;
 mod stages;
 
 pub use config::{ConfigError, ExecutorConfig, StageSwitches};

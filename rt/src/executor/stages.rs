@@ -11,7 +11,7 @@ use super::plan::{segment_duration, Segment};
 use bdg_model::{arm_q, ARM_JOINTS};
 
 impl Executor {
-    fn palm_pose_of(&self, side: Side, q: &[f64; DOF]) -> Isometry3<f64> {
+    pub(super) fn palm_pose_of(&self, side: Side, q: &[f64; DOF]) -> Isometry3<f64> {
         self.arms[side.index()].palm_pose(&arm_q(side, q))
     }
 
@@ -109,7 +109,7 @@ impl Executor {
     }
 
     /// Joint delta that moves `side`'s commanded palm toward the given pose.
-    fn track_palm(
+    pub(super) fn track_palm(
         &self,
         side: Side,
         target_in_torso: &Vector3<f64>,
@@ -278,18 +278,25 @@ impl Executor {
         desired
     }
 
+    /// Palms still, the load checked every cycle; a slip is answered by a recovery
+    /// (`recovery.rs`), and the hold does not end while one is under way.
     pub(super) fn run_hold(&mut self) -> [f64; DOF] {
-        if self.keep_checking_load(LoadPhase::Hold)
-            && self.elapsed_s(self.state_entered_cycle) >= self.config.hold_s
-        {
+        if !self.keep_checking_load(LoadPhase::Hold) {
+            return self.command_rad;
+        }
+        let desired = self.watch_for_slip();
+        if !self.recovery.active && self.elapsed_s(self.state_entered_cycle) >= self.config.hold_s {
             self.advance();
         }
-        self.command_rad
+        desired
     }
 
+    /// After the hold the load is still checked and a slip still answered, until a rearm.
     pub(super) fn run_done(&mut self) -> [f64; DOF] {
-        self.keep_checking_load(LoadPhase::Done);
-        self.command_rad
+        if !self.keep_checking_load(LoadPhase::Done) {
+            return self.command_rad;
+        }
+        self.watch_for_slip()
     }
 
     /// In the hold and after: the confirmed load must stay. Returns false once it is lost
@@ -325,7 +332,7 @@ impl Executor {
     }
 
     /// How much farther apart the measured palms are than the commanded ones, m.
-    fn measure_palms_held_apart_m(&self) -> f64 {
+    pub(super) fn measure_palms_held_apart_m(&self) -> f64 {
         let separation = |q: &[f64; DOF]| {
             (self.palm_pose_of(Side::Left, q).translation.vector
                 - self.palm_pose_of(Side::Right, q).translation.vector)

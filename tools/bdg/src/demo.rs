@@ -26,9 +26,12 @@ use crate::trial::{Criterion, Judge};
 use crate::DemoArgs;
 
 fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
-    let stages = &mut config.executor.stages;
+    let executor = &mut config.executor;
+    let stages = &mut executor.stages;
     for name in disabled {
         let switch = match name.as_str() {
+            // Not a stage but switched the same way: the hold without its slip recovery.
+            "slip_recovery" => &mut executor.slip_recovery,
             "approach" => &mut stages.approach,
             "hand_preshape" => &mut stages.hand_preshape,
             "squeeze" => &mut stages.squeeze,
@@ -36,7 +39,7 @@ fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
             "lift" => &mut stages.lift,
             "hold" => &mut stages.hold,
             other => bail!(
-                "unknown stage '{other}': use approach, hand_preshape, squeeze, finger_close, lift or hold"
+                "unknown stage '{other}': use approach, hand_preshape, squeeze, finger_close, lift, hold or slip_recovery"
             ),
         };
         *switch = false;

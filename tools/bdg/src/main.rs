@@ -90,7 +90,7 @@ pub struct DemoArgs {
     #[arg(long)]
     pub lock_step: bool,
     /// Switch stages off (ablations): any of approach, hand_preshape, squeeze, finger_close,
-    /// lift, hold.
+    /// lift, hold, and slip_recovery (the hold's re-squeeze on a slip).
     #[arg(long, value_delimiter = ',')]
     pub disable: Vec<String>,
     /// Service prefix (default: one unique to this run).

@@ -1,0 +1,170 @@
+//! Slip recovery in the hold and after it (Done holds the object too): on a slip (`slip.rs`) each palm's command moves further toward
+//! the other along its squeeze direction, by `slip_resqueeze_m` at `slip_resqueeze_speed_mps`
+//! and never past what the squeeze left of `squeeze_max_travel_m`, and every closing finger
+//! closes further, one finger step a cycle, until its force exceeds `slip_regrip_force_n` (below
+//! the force ceiling) or it reaches its limit. The safety envelope still bounds every command.
+//! At most `slip_max_recoveries` per grasp: a slip seen after the last one is a lost load
+//! (`LostLoadSlipping`). The load check keeps running throughout, so a load that is lost anyway
+//! is reported the cycle the check can tell.
+
+use nalgebra::Vector3;
+use shm_schema::{Reason, ReasonCode, Side, DOF};
+
+use super::ingest::CLOSING_DIGITS;
+use super::machine::Executor;
+use super::slip::{SlipCue, SlipEvidence};
+
+/// Palms this close to their re-squeeze target count as there, m.
+const AT_TARGET_M: f64 = 0.002;
+
+/// The recoveries of one grasp.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct SlipRecovery {
+    /// Recoveries started.
+    pub(super) count: u32,
+    /// One is moving the palms or closing the fingers.
+    pub(super) active: bool,
+    /// How far each palm's command has moved beyond the squeeze, m.
+    pub(super) resqueezed_m: [f64; 2],
+    /// Where the current recovery takes it, m.
+    pub(super) target_m: [f64; 2],
+    /// Fingers still closing, `[hand][closing digit]`.
+    pub(super) closing: [[bool; 5]; 2],
+    /// What the last recovery answered.
+    pub(super) last_cue: Option<SlipCue>,
+}
+
+impl SlipRecovery {
+    pub(super) const NONE: SlipRecovery = SlipRecovery {
+        count: 0,
+        active: false,
+        resqueezed_m: [0.0; 2],
+        target_m: [0.0; 2],
+        closing: [[false; 5]; 2],
+        last_cue: None,
+    };
+}
+
+impl Executor {
+    /// Recoveries started in this grasp.
+    pub fn slip_recoveries(&self) -> u32 {
+        self.recovery.count
+    }
+
+    /// Whether a recovery is under way.
+    pub fn recovering_from_slip(&self) -> bool {
+        self.recovery.active
+    }
+
+    /// What the last recovery answered (None: none yet in this grasp).
+    pub fn last_slip_cue(&self) -> Option<SlipCue> {
+        self.recovery.last_cue
+    }
+
+    fn closing_force_sums_n(&self) -> [f64; 2] {
+        self.finger_force_n
+            .map(|hand| hand[..CLOSING_DIGITS.len()].iter().sum())
+    }
+
+    /// In the hold and Done, with a confirmed load: watch for a slip and recover from it. Returns what to
+    /// command (the last command when nothing is to be done).
+    pub(super) fn watch_for_slip(&mut self) -> [f64; DOF] {
+        if !self.config.slip_recovery || !self.load.confirmed() {
+            return self.command_rad;
+        }
+        if !self.recovery.active {
+            let evidence = SlipEvidence {
+                held_apart_m: self.measure_palms_held_apart_m(),
+                finger_force_n: self.closing_force_sums_n(),
+            };
+            let cue = self.slip.observe(&evidence, &self.config);
+            if let Some(cue) = cue {
+                if self.recovery.count < self.config.slip_max_recoveries {
+                    self.begin_recovery(cue);
+                } else {
+                    // Still slipping after every recovery allowed: the load is on its way out.
+                    self.enter_failed(Reason::new(
+                        ReasonCode::LostLoadSlipping,
+                        Reason::NO_JOINT,
+                        f64::from(self.recovery.count),
+                        f64::from(self.config.slip_max_recoveries),
+                        self.cycle,
+                    ));
+                    self.recovery.last_cue = Some(cue);
+                    return self.command_rad;
+                }
+            }
+        }
+        if self.recovery.active {
+            self.run_recovery()
+        } else {
+            self.command_rad
+        }
+    }
+
+    fn begin_recovery(&mut self, cue: SlipCue) {
+        let recovery = &mut self.recovery;
+        recovery.count += 1;
+        recovery.active = true;
+        recovery.last_cue = Some(cue);
+        for side in Side::BOTH {
+            let hand = side.index();
+            let allowance_m =
+                (self.config.squeeze_max_travel_m - self.squeeze[hand].travelled_m).max(0.0);
+            recovery.target_m[hand] =
+                (recovery.resqueezed_m[hand] + self.config.slip_resqueeze_m).min(allowance_m);
+            recovery.closing[hand] = [true; 5];
+        }
+    }
+
+    /// One cycle of the recovery; it ends (and the slip check starts again from the new grip)
+    /// once both palms are at their target and no finger is still closing.
+    fn run_recovery(&mut self) -> [f64; DOF] {
+        let mut desired = self.command_rad;
+        let step_m = self.config.slip_resqueeze_speed_mps * self.config.period_s;
+        let mut palms_there = true;
+        for side in Side::BOTH {
+            let hand = side.index();
+            let target_m = self.recovery.target_m[hand];
+            let resqueezed_m = (self.recovery.resqueezed_m[hand] + step_m).min(target_m);
+            self.recovery.resqueezed_m[hand] = resqueezed_m;
+            let reference = self.lift[hand];
+            let target = reference.start_in_torso
+                + self.lifted_m * Vector3::z()
+                + resqueezed_m * self.squeeze[hand].direction_in_torso;
+            let commanded = self
+                .palm_pose_of(side, &self.command_rad)
+                .translation
+                .vector;
+            palms_there &= resqueezed_m >= target_m && (target - commanded).norm() < AT_TARGET_M;
+            let delta = self.track_palm(side, &target, &reference.orientation);
+            for (offset, index) in side.arm().enumerate() {
+                desired[index] = self.command_rad[index] + delta[offset];
+            }
+        }
+        let finger_step_rad = self.config.finger_speed_rad_s * self.config.period_s;
+        let mut fingers_closing = false;
+        for side in Side::BOTH {
+            let hand = side.index();
+            for slot in 0..CLOSING_DIGITS.len() {
+                if !self.recovery.closing[hand][slot] {
+                    continue;
+                }
+                let index = side.hand().start + slot;
+                let upper = self.limits[index].upper_rad;
+                let gripping = self.finger_force_n[hand][slot] > self.config.slip_regrip_force_n;
+                if gripping || self.command_rad[index] >= upper - 1e-9 {
+                    self.recovery.closing[hand][slot] = false;
+                } else {
+                    desired[index] = (self.command_rad[index] + finger_step_rad).min(upper);
+                    fingers_closing = true;
+                }
+            }
+        }
+        if palms_there && !fingers_closing {
+            self.recovery.active = false;
+            self.slip.restart();
+        }
+        desired
+    }
+}
