@@ -106,7 +106,9 @@ pub fn cause_of_reason(reason: &Reason) -> Option<Cause> {
         | ReasonCode::NoLoadWeight
         | ReasonCode::NoLoadSlid
         | ReasonCode::NoLoadRelaxed => Cause::NoLoadAfterLift,
-        ReasonCode::LostLoad | ReasonCode::LostLoadWeight => Cause::SlippedInHold,
+        ReasonCode::LostLoad | ReasonCode::LostLoadWeight | ReasonCode::LostLoadSlipping => {
+            Cause::SlippedInHold
+        }
         ReasonCode::NoValidCandidate
         | ReasonCode::CandidateFlaggedInvalid
         | ReasonCode::GraspSetFlaggedInvalid

@@ -84,6 +84,13 @@ pub const VARIANTS: &[Variant] = &[
         ..variant("no_planning", "without motion planning (straight from q0 to q*)")
     },
     Variant {
+        stages_off: &["slip_recovery"],
+        ..variant(
+            "no_slip_recovery",
+            "without the slip recovery in the hold (re-squeeze and re-close on a detected slip)",
+        )
+    },
+    Variant {
         synthesis: Some(Synthesis::Analytic),
         ..variant(
             "no_ddpm",
