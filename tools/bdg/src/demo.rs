@@ -97,19 +97,14 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
 
     // The recorder first: its subscribers exist before anything of the stack publishes.
     let recorder = match &args.record {
-        Some(out) => {
-            let stack_config = run_dir.path().join("stack.toml");
-            std::fs::write(&stack_config, config.stack_toml()?)
-                .with_context(|| format!("cannot write {}", stack_config.display()))?;
-            Some(RecorderChild::start(
-                &prefix,
-                out,
-                config.launch.record_core.unwrap_or(0),
-                Some(&stack_config),
-                args.scene.as_deref(),
-                args.urdf.as_deref(),
-            )?)
-        }
+        Some(out) => Some(RecorderChild::start_for_stack(
+            &prefix,
+            out,
+            &config,
+            run_dir.path(),
+            args.scene.as_deref(),
+            args.urdf.as_deref(),
+        )?),
         None => None,
     };
 

@@ -96,6 +96,29 @@ const READY_TIMEOUT: Duration = Duration::from_secs(30);
 const FINISH_TIMEOUT: Duration = Duration::from_secs(120);
 
 impl RecorderChild {
+    /// Start `bdg-record` for a launch: the stack's effective configuration written beside the
+    /// processes' (`stack.toml` in `run_dir`) and named in the recording with the scene and URDF.
+    pub fn start_for_stack(
+        prefix: &str,
+        out: &Path,
+        config: &StackConfig,
+        run_dir: &Path,
+        scene: Option<&Path>,
+        urdf: Option<&Path>,
+    ) -> Result<Self> {
+        let stack_config = run_dir.join("stack.toml");
+        std::fs::write(&stack_config, config.stack_toml()?)
+            .with_context(|| format!("cannot write {}", stack_config.display()))?;
+        Self::start(
+            prefix,
+            out,
+            config.launch.record_core.unwrap_or(0),
+            Some(&stack_config),
+            scene,
+            urdf,
+        )
+    }
+
     /// Start `bdg-record` on `prefix` writing `out`, and return once its subscribers exist
     /// (it prints its ready line then). Its output lines are passed through.
     pub fn start(

@@ -97,19 +97,14 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
         .record
         .map(|(dir, _)| dir.join(format!("{name}.mcap")));
     let recorder = match &recording {
-        Some(out) => {
-            let stack_config = run_dir.path().join("stack.toml");
-            std::fs::write(&stack_config, config.stack_toml()?)
-                .with_context(|| format!("cannot write {}", stack_config.display()))?;
-            Some(RecorderChild::start(
-                &prefix,
-                out,
-                config.launch.record_core.unwrap_or(0),
-                Some(&stack_config),
-                Some(&scene_path),
-                None,
-            )?)
-        }
+        Some(out) => Some(RecorderChild::start_for_stack(
+            &prefix,
+            out,
+            &config,
+            run_dir.path(),
+            Some(&scene_path),
+            None,
+        )?),
         None => None,
     };
 
