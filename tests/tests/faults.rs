@@ -902,11 +902,9 @@ fn a_stuck_finger_times_out_the_finger_stage_instead_of_looping() {
     );
 }
 
-#[test]
-fn an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done() {
-    let _guard = one_at_a_time();
-    let wall = Instant::now();
-    let mut stack = Stack::start("slip", lock_step());
+/// Send the scripted goal once the executor is Idle and wait until it holds the object (or
+/// ended the grasp short of the hold).
+fn wait_for_the_hold(stack: &mut Stack) {
     stack.wait_state(ExecutorState::Idle, 5.0);
     let goal = stack.send_goal();
     stack.wait_until("the grasp holds", 40.0, |s| {
@@ -916,6 +914,14 @@ fn an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done() {
                 ExecutorState::Hold | ExecutorState::Fault | ExecutorState::Failed
             )
     });
+}
+
+#[test]
+fn an_object_slipping_during_hold_is_reported_as_a_lost_load_never_done() {
+    let _guard = one_at_a_time();
+    let wall = Instant::now();
+    let mut stack = Stack::start("slip", lock_step());
+    wait_for_the_hold(&mut stack);
     let held_lift = bdg_tests::stack::lift_m(stack.truth());
     let slip_truth = stack.truths().len();
     let slip_cycle = stack.status().cycle;
@@ -1015,15 +1021,7 @@ fn partial_slip(tag: &str, slip_recovery: bool) -> SlipRun {
         ..StackOptions::default()
     };
     let mut stack = Stack::start(tag, options);
-    stack.wait_state(ExecutorState::Idle, 5.0);
-    let goal = stack.send_goal();
-    stack.wait_until("the grasp holds", 40.0, |s| {
-        s.status().goal_seq == goal
-            && matches!(
-                s.state(),
-                ExecutorState::Hold | ExecutorState::Fault | ExecutorState::Failed
-            )
-    });
+    wait_for_the_hold(&mut stack);
     let held_lift_m = bdg_tests::stack::lift_m(stack.truth());
     let slip_cycle = stack.status().cycle;
     let slip_truth = stack.truths().len();

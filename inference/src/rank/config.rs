@@ -159,15 +159,13 @@ impl RankConfig {
     /// height, squeeze depth and approach start are the ones this ranking predicts, as
     /// `ExecutorConfig::grasp_rules` makes them from `[executor]`; the rest are the defaults.
     pub fn grasp_rules(&self) -> GraspRules {
-        let defaults = GraspRules::default();
-        let mut approach_start_rad = defaults.approach_start_rad;
-        approach_start_rad[1] = self.lateral_shoulder_roll_rad;
         GraspRules {
-            pregrasp_backoff_m: self.pregrasp_backoff_m,
-            lift_height_m: self.lift_height_m,
             squeeze_depth_m: self.squeeze_depth_m,
-            approach_start_rad,
-            ..defaults
+            ..GraspRules::for_executor(
+                self.pregrasp_backoff_m,
+                self.lift_height_m,
+                self.lateral_shoulder_roll_rad,
+            )
         }
     }
 }

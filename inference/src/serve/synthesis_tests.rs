@@ -74,6 +74,25 @@ fn filled(answer: &Answer, cloud_seq: u64) -> Box<GraspSet> {
     set
 }
 
+/// `cloud` is answered with a set flagged `reason` (its detail naming `words`) that holds no
+/// candidate and that the executor's validation refuses.
+fn assert_flagged_as(
+    synthesiser: &mut Synthesiser<'_>,
+    cloud: &ObjectCloud,
+    reason: GraspSetReason,
+    words: &str,
+) {
+    let answer = synthesiser.answer(cloud);
+    let (got, detail) = answer.flagged.clone().expect("flagged");
+    assert_eq!(got, reason, "{detail}");
+    assert!(detail.contains(words), "{detail}");
+    let set = filled(&answer, cloud.header.seq);
+    assert_eq!(set.count, 0);
+    assert_eq!(set.invalid_reason, reason as u32);
+    assert_eq!(set.cloud_seq, cloud.header.seq);
+    assert!(shm_schema::validate_grasp_set(&set).is_err());
+}
+
 #[test]
 fn a_valid_cloud_gives_ranked_candidates_inside_the_limits_flagged_by_the_ranking() {
     let robot = RobotModel::own().expect("robot");
@@ -131,15 +150,7 @@ fn every_cloud_that_cannot_be_grasped_gives_a_flagged_set_with_nothing_to_run() 
         (&empty, GraspSetReason::CloudTooSmall, "0 points"),
         (&nan, GraspSetReason::CloudNonFinite, "point 17"),
     ] {
-        let answer = synthesiser.answer(cloud);
-        let (got, detail) = answer.flagged.clone().expect("flagged");
-        assert_eq!(got, reason, "{detail}");
-        assert!(detail.contains(words), "{detail}");
-        let set = filled(&answer, cloud.header.seq);
-        assert_eq!(set.count, 0);
-        assert_eq!(set.invalid_reason, reason as u32);
-        assert_eq!(set.cloud_seq, cloud.header.seq);
-        assert!(shm_schema::validate_grasp_set(&set).is_err());
+        assert_flagged_as(&mut synthesiser, cloud, reason, words);
     }
 }
 
@@ -304,13 +315,6 @@ fn the_analytic_baseline_flags_small_non_finite_flat_and_unreachable_clouds() {
         (&flat, GraspSetReason::SynthesisFailed, "no object geometry"),
         (&far, GraspSetReason::SynthesisFailed, "no analytic grasp"),
     ] {
-        let answer = synthesiser.answer(cloud);
-        let (got, detail) = answer.flagged.clone().expect("flagged");
-        assert_eq!(got, reason, "{detail}");
-        assert!(detail.contains(words), "{detail}");
-        let set = filled(&answer, cloud.header.seq);
-        assert_eq!(set.count, 0);
-        assert_eq!(set.invalid_reason, reason as u32);
-        assert!(shm_schema::validate_grasp_set(&set).is_err());
+        assert_flagged_as(&mut synthesiser, cloud, reason, words);
     }
 }

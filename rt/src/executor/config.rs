@@ -210,15 +210,11 @@ impl ExecutorConfig {
     /// back-off, the lift height and the approach's start posture (its shoulder abduction) are
     /// this executor's own, so a goal the grasp picks is one this executor can plan and lift.
     pub fn grasp_rules(&self) -> GraspRules {
-        let defaults = GraspRules::default();
-        let mut approach_start_rad = defaults.approach_start_rad;
-        approach_start_rad[1] = self.lateral_shoulder_roll_rad;
-        GraspRules {
-            pregrasp_backoff_m: self.pregrasp_backoff_m,
-            lift_height_m: self.lift_height_m,
-            approach_start_rad,
-            ..defaults
-        }
+        GraspRules::for_executor(
+            self.pregrasp_backoff_m,
+            self.lift_height_m,
+            self.lateral_shoulder_roll_rad,
+        )
     }
 
     /// Every number finite and in its range.

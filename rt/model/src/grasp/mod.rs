@@ -97,6 +97,27 @@ impl Default for GraspRules {
     }
 }
 
+impl GraspRules {
+    /// The rules for an executor with this pregrasp back-off (m), lift height (m) and lateral
+    /// shoulder roll of its approach start (rad), the rest the defaults: one rule for the
+    /// executor's own grasp and for the ranking that predicts what that executor can run.
+    pub fn for_executor(
+        pregrasp_backoff_m: f64,
+        lift_height_m: f64,
+        lateral_shoulder_roll_rad: f64,
+    ) -> Self {
+        let defaults = GraspRules::default();
+        let mut approach_start_rad = defaults.approach_start_rad;
+        approach_start_rad[1] = lateral_shoulder_roll_rad;
+        GraspRules {
+            pregrasp_backoff_m,
+            lift_height_m,
+            approach_start_rad,
+            ..defaults
+        }
+    }
+}
+
 /// Fingers' tilt and palm height on a box face or a wall.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PalmTilt {
