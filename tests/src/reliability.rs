@@ -1,5 +1,5 @@
 //! The README's reliability table, produced by the fault tests: each test of
-//! `tests/tests/faults.rs` writes its row(s) to `target/reliability/<test>.md` with what it
+//! `tests/tests/faults/` writes its row(s) to `target/reliability/<test>.md` with what it
 //! observed, and a test checks that the README's "## Reliability" table names exactly the fault
 //! tests that exist, and every test that wrote rows, so the table cannot silently rot.
 //!
