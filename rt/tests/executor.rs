@@ -331,6 +331,83 @@ fn squeeze_that_meets_nothing_faults_after_its_travel_limit() {
     );
 }
 
+/// Each palm follows only `fraction` of its command's motion since the squeeze began (it pushes
+/// something that gives way: an object sliding on the table, an arm yielding), never standing
+/// still while its command advances. Returns the state the squeeze ended in and the largest lead
+/// of a command over its palm along the squeeze seen, m.
+fn squeeze_against_a_yielding_load(fraction: f64) -> (ExecutorState, f64, ReasonCode) {
+    let model = RobotModel::own().expect("own model");
+    let mut rig = Rig::new(ExecutorConfig::default());
+    rig.cycle(None, None);
+    rig.cycle(Some(&grasp_set(&goal(), 1)), None);
+    assert!(rig.run_until(ExecutorState::Squeeze, 3000));
+    let start = rig.robot.position_rad;
+    let palm = |side: Side, q: &[f64; DOF]| {
+        model
+            .arm(side)
+            .palm_pose(&arm_q(side, q))
+            .translation
+            .vector
+    };
+    let mut worst_lead_m: f64 = 0.0;
+    for _ in 0..2000 {
+        let command = rig.executor.command_rad();
+        let (mut state, sense) = rig.robot.state();
+        for side in Side::BOTH {
+            for index in side.arm() {
+                state.position_rad[index] =
+                    start[index] + fraction * (command[index] - start[index]);
+            }
+            let midpoint = 0.5 * (palm(Side::Left, &start) + palm(Side::Right, &start));
+            let direction = (midpoint - palm(side, &start)).normalize();
+            let lead = (palm(side, command) - palm(side, &state.position_rad)).dot(&direction);
+            worst_lead_m = worst_lead_m.max(lead);
+        }
+        let out = rig.cycle_with(&state, &sense, None, None);
+        if out.state != ExecutorState::Squeeze {
+            return (out.state, worst_lead_m, rig.executor.fault().code());
+        }
+    }
+    panic!("the squeeze neither ended nor faulted in 2000 cycles");
+}
+
+#[test]
+fn a_squeeze_against_a_load_that_gives_way_presses_and_stops_instead_of_chasing_it() {
+    let config = ExecutorConfig::default();
+    // The palms move at 60 % of the commanded 1 mm per cycle: never still by the blocked rule
+    // (0.5 mm per cycle), so without the lead limit the command would chase them until the
+    // 0.15 m travel ran out (SqueezeOutOfTravel).
+    let (ended_in, worst_lead_m, fault) = squeeze_against_a_yielding_load(0.6);
+    assert_eq!(
+        (ended_in, fault),
+        (ExecutorState::FingerClose, ReasonCode::None),
+        "worst lead {worst_lead_m:.4} m"
+    );
+    // The command never ran more than the limit (plus one cycle's step) ahead of its palm.
+    let step_m = config.squeeze_speed_mps * config.period_s;
+    assert!(
+        worst_lead_m <= config.squeeze_max_gap_m + 1.5 * step_m,
+        "lead {worst_lead_m:.4} m, limit {} m",
+        config.squeeze_max_gap_m
+    );
+    assert!(
+        worst_lead_m >= config.squeeze_min_gap_m,
+        "lead {worst_lead_m:.4} m"
+    );
+}
+
+#[test]
+fn squeeze_max_gap_below_min_gap_is_refused() {
+    let model = RobotModel::own().expect("own model");
+    let config = ExecutorConfig {
+        squeeze_min_gap_m: 0.03,
+        squeeze_max_gap_m: 0.02,
+        ..ExecutorConfig::default()
+    };
+    let error = bdg_rt::executor::Executor::new(&model, config).expect_err("refused");
+    assert!(error.to_string().contains("squeeze_max_gap_m"), "{error}");
+}
+
 #[test]
 fn stuck_finger_times_out_with_a_clear_reason() {
     let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);

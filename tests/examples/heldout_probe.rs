@@ -30,6 +30,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use shm_schema::{ExecutorState, Pose, RgbdFrame, Side, Zeroable, JOINT_LIMITS, JOINT_NAMES};
 
+/// One squeeze cycle: the measured palms in the object's frame, the object and the commanded
+/// palms in the torso frame.
+#[derive(Clone, Copy)]
+struct SqueezeSnapshot {
+    palms_in_object: [Vector3<f64>; 2],
+    object_in_torso: Vector3<f64>,
+    commanded_in_torso: [Vector3<f64>; 2],
+}
+
 fn terms_line(t: &RankTerms) -> String {
     format!(
         "opp {:.2} face {:.2}/{:.2} surf {:.3}/{:.3} ahead {:+.3}/{:+.3} palmz {:.3}/{:.3} \
@@ -204,6 +213,10 @@ fn main() -> anyhow::Result<()> {
         let mut at_lift: Option<[Vector3<f64>; 2]> = None;
         let mut last_command = goal;
         let mut contact = String::new();
+        // The squeeze: each palm in the object's frame and the object's position in the torso
+        // frame, at its first and its last cycle (a palm that never meets the object shows here).
+        let mut squeeze: Option<SqueezeSnapshot> = None;
+        let mut squeeze_end: Option<SqueezeSnapshot> = None;
         println!(
             "goal #{index:02} at limits: {}; {:?}",
             at_limits(&goal),
@@ -218,6 +231,25 @@ fn main() -> anyhow::Result<()> {
             |view| {
                 if view.out.valid && view.out.state == ExecutorState::Lift {
                     last_command = view.out.position_rad;
+                }
+                if view.out.state == ExecutorState::Squeeze {
+                    let object = isometry(&view.truth.object_in_torso);
+                    let palms = Side::BOTH.map(|side| {
+                        let q = arm_q(side, &view.joint_state.position_rad);
+                        let palm = robot.arm(side).palm_pose(&q).translation.vector;
+                        object.inverse_transform_vector(&(palm - object.translation.vector))
+                    });
+                    let commanded = Side::BOTH.map(|side| {
+                        let q = arm_q(side, &view.out.position_rad);
+                        robot.arm(side).palm_pose(&q).translation.vector
+                    });
+                    let now = SqueezeSnapshot {
+                        palms_in_object: palms,
+                        object_in_torso: object.translation.vector,
+                        commanded_in_torso: commanded,
+                    };
+                    squeeze.get_or_insert(now);
+                    squeeze_end = Some(now);
                 }
                 if at_lift.is_none() && view.out.state == ExecutorState::Lift {
                     let object = isometry(&view.truth.object_in_torso);
@@ -270,6 +302,32 @@ fn main() -> anyhow::Result<()> {
             at_limits(&last_command)
         );
         println!("  hands {:.2?} /{contact}", &goal[14..]);
+        if let (Some(start), Some(end)) = (squeeze, squeeze_end) {
+            let (p0, o0, c0) = (
+                start.palms_in_object,
+                start.object_in_torso,
+                start.commanded_in_torso,
+            );
+            let (p1, o1, c1) = (
+                end.palms_in_object,
+                end.object_in_torso,
+                end.commanded_in_torso,
+            );
+            let moved = o1 - o0;
+            let commanded = [c1[0] - c0[0], c1[1] - c0[1]];
+            println!(
+                "  squeeze: commanded palms moved L {:+.3} {:+.3} {:+.3} R {:+.3} {:+.3} {:+.3} m (torso)",
+                commanded[0].x, commanded[0].y, commanded[0].z,
+                commanded[1].x, commanded[1].y, commanded[1].z
+            );
+            println!(
+                "  squeeze: palms in object L {:+.3} {:+.3} {:+.3} → {:+.3} {:+.3} {:+.3}, R {:+.3} \
+                 {:+.3} {:+.3} → {:+.3} {:+.3} {:+.3}; object moved {:+.3} {:+.3} {:+.3} m",
+                p0[0].x, p0[0].y, p0[0].z, p1[0].x, p1[0].y, p1[0].z,
+                p0[1].x, p0[1].y, p0[1].z, p1[1].x, p1[1].y, p1[1].z,
+                moved.x, moved.y, moved.z
+            );
+        }
     }
     Ok(())
 }

@@ -66,6 +66,11 @@ pub struct ExecutorConfig {
     /// ... while its command is at least this far ahead of it along the squeeze, m (so that a
     /// palm still starting to move is not taken as blocked, and the servo presses).
     pub squeeze_min_gap_m: f64,
+    /// A palm whose command is this far ahead of it along the squeeze stops advancing until it
+    /// catches up, m. It presses (the servo's spring) but pushes no further: an object that
+    /// slides or an arm that yields would otherwise be chased until the travel runs out. Then
+    /// the other palm closes in and the pair comes to rest. At least `squeeze_min_gap_m`.
+    pub squeeze_max_gap_m: f64,
     /// The squeeze gives up (fault) when a palm's command travelled this far unblocked, m.
     pub squeeze_max_travel_m: f64,
     /// Finger closing speed, rad/s (Δθ per cycle = this × period).
@@ -158,6 +163,7 @@ impl Default for ExecutorConfig {
             squeeze_still_motion_m: 0.0005,
             squeeze_still_cycles: 5,
             squeeze_min_gap_m: 0.02,
+            squeeze_max_gap_m: 0.04,
             squeeze_max_travel_m: 0.15,
             finger_speed_rad_s: 1.57,
             contact_force_n: 2.9,
@@ -219,7 +225,7 @@ impl ExecutorConfig {
 
     /// Every number finite and in its range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let positive: [(&'static str, f64); 21] = [
+        let positive: [(&'static str, f64); 22] = [
             ("period_s", self.period_s),
             ("palm_speed_fast_mps", self.palm_speed_fast_mps),
             ("palm_speed_slow_mps", self.palm_speed_slow_mps),
@@ -232,6 +238,7 @@ impl ExecutorConfig {
             ("squeeze_speed_mps", self.squeeze_speed_mps),
             ("squeeze_still_motion_m", self.squeeze_still_motion_m),
             ("squeeze_max_travel_m", self.squeeze_max_travel_m),
+            ("squeeze_max_gap_m", self.squeeze_max_gap_m),
             ("finger_speed_rad_s", self.finger_speed_rad_s),
             ("contact_force_n", self.contact_force_n),
             ("finger_timeout_s", self.finger_timeout_s),
@@ -293,6 +300,13 @@ impl ExecutorConfig {
                     .step_bound_fraction
                     .max(self.planning_velocity_fraction),
                 expected: "at most 1 (a fraction of the joint velocity limit)",
+            });
+        }
+        if self.squeeze_max_gap_m < self.squeeze_min_gap_m {
+            return Err(ConfigError {
+                name: "squeeze_max_gap_m",
+                value: self.squeeze_max_gap_m,
+                expected: "at least squeeze_min_gap_m (m), or no palm could ever count as blocked",
             });
         }
         if self.planning_velocity_fraction > self.step_bound_fraction {

@@ -32,6 +32,9 @@ pub(super) struct SqueezeProgress {
     pub(super) previous_measured_in_torso: Vector3<f64>,
     pub(super) still_cycles: u32,
     pub(super) blocked: bool,
+    /// How far its command was ahead of it along the squeeze when it was blocked, m: the press
+    /// the other palm matches (and stops at) once this one is blocked.
+    pub(super) blocked_lead_m: f64,
 }
 
 impl SqueezeProgress {
@@ -43,6 +46,7 @@ impl SqueezeProgress {
         previous_measured_in_torso: Vector3::new(0.0, 0.0, 0.0),
         still_cycles: 0,
         blocked: false,
+        blocked_lead_m: 0.0,
     };
 }
 

@@ -104,6 +104,7 @@ impl Executor {
                 previous_measured_in_torso: measured.translation.vector,
                 still_cycles: 0,
                 blocked: false,
+                blocked_lead_m: 0.0,
             };
         }
     }
@@ -158,6 +159,20 @@ impl Executor {
             self.squeeze[hand].previous_measured_in_torso = measured;
             if still_cycles >= self.config.squeeze_still_cycles {
                 self.squeeze[hand].blocked = true;
+                self.squeeze[hand].blocked_lead_m = gap_m;
+                continue;
+            }
+            // Once the other palm is blocked this one presses as hard as it does and no harder:
+            // pushing on would only shove the object (and the other arm) along. Before that, up
+            // to squeeze_max_gap_m. Pressing that far ahead, the command holds until the palm
+            // catches up or comes to rest (blocked); the held cycles spend no travel.
+            let partner = self.squeeze[1 - hand];
+            let lead_limit_m = if partner.blocked {
+                partner.blocked_lead_m.min(self.config.squeeze_max_gap_m)
+            } else {
+                self.config.squeeze_max_gap_m
+            };
+            if gap_m >= lead_limit_m {
                 continue;
             }
             if progress.travelled_m >= self.config.squeeze_max_travel_m {
