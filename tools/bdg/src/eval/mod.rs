@@ -72,6 +72,10 @@ pub struct RunArgs {
     /// Which objects of the set: test (the held-out split), train or all.
     #[arg(long, default_value = "test")]
     pub split: String,
+    /// Only these objects of the split, comma-separated (each keeps its own placements and
+    /// seeds, so its figures equal its columns of a run over the whole split).
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    pub only: Vec<String>,
     /// Placements per object, drawn from its range.
     #[arg(long, default_value_t = 5)]
     pub placements: usize,
@@ -196,6 +200,10 @@ fn evaluate(args: &RunArgs) -> Result<ExitCode> {
     };
     if objects.is_empty() {
         bail!("{objects_file} has no object in split '{}'", args.split);
+    }
+    if !args.only.is_empty() {
+        objects = keep_only(objects, &args.only)
+            .with_context(|| format!("--only: {objects_file}, split '{}'", args.split))?;
     }
     let (mut placements, mut trials) = (args.placements, args.trials);
     let mut names = args.variants.clone();
@@ -451,4 +459,63 @@ fn merge(args: &MergeArgs) -> Result<ExitCode> {
         args.out.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The objects named in `only`, in the set's order; an unknown or repeated name is an error.
+fn keep_only(
+    objects: Vec<bdg_sim::CatalogueObject>,
+    only: &[String],
+) -> Result<Vec<bdg_sim::CatalogueObject>> {
+    for (i, name) in only.iter().enumerate() {
+        if only[..i].contains(name) {
+            bail!("{name} is named twice");
+        }
+        if !objects.iter().any(|o| &o.name == name) {
+            let known: Vec<&str> = objects.iter().map(|o| o.name.as_str()).collect();
+            bail!("no object {name} (there are: {})", known.join(", "));
+        }
+    }
+    Ok(objects
+        .into_iter()
+        .filter(|o| only.contains(&o.name))
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn held_out() -> Vec<bdg_sim::CatalogueObject> {
+        let (catalogue, _) = load_catalogue(None).expect("the shipped catalogue");
+        catalogue.split(Split::Test).into_iter().cloned().collect()
+    }
+
+    #[test]
+    fn only_keeps_the_named_objects_in_the_sets_order_and_refuses_unknown_or_repeated_names() {
+        let all = held_out();
+        let kept = keep_only(all.clone(), &["box_3".into(), "storage_box".into()]).expect("kept");
+        let names: Vec<&str> = kept.iter().map(|o| o.name.as_str()).collect();
+        assert_eq!(names, ["storage_box", "box_3"]);
+        // The plan of a kept object is the one it has in the whole split.
+        let variants = variant::select(&["full".to_string()]).expect("full");
+        let whole = plan::plan(&all, &variants, 5, 3, 2026);
+        let part = plan::plan(&kept, &variants, 5, 3, 2026);
+        for trial in &part {
+            assert!(
+                whole.iter().any(|w| w.object == trial.object
+                    && w.placement_index == trial.placement_index
+                    && w.placement == trial.placement
+                    && w.trial == trial.trial
+                    && w.seed == trial.seed),
+                "{trial:?} is not in the whole split's plan"
+            );
+        }
+        let unknown = keep_only(all.clone(), &["box_9".into()]).expect_err("unknown");
+        assert!(unknown.to_string().contains("no object box_9"), "{unknown}");
+        let twice = keep_only(all, &["box_3".into(), "box_3".into()]).expect_err("repeated");
+        assert!(
+            twice.to_string().contains("box_3 is named twice"),
+            "{twice}"
+        );
+    }
 }
