@@ -152,8 +152,8 @@ fn bdg_demo_runs_from_the_root_directory_on_its_shipped_config() {
 /// The repository's configuration with the executor's staleness limit raised to
 /// [`VM_STALL_STALE_CYCLES`], written to a temporary file.
 fn stall_tolerant_config() -> tempfile::NamedTempFile {
-    let shipped = std::fs::read_to_string(repo_root().join("config/bdg.toml"))
-        .expect("config/bdg.toml");
+    let shipped =
+        std::fs::read_to_string(repo_root().join("config/bdg.toml")).expect("config/bdg.toml");
     assert!(
         !shipped.contains("stale_cycles"),
         "config/bdg.toml sets stale_cycles itself: update this test"
@@ -163,7 +163,10 @@ fn stall_tolerant_config() -> tempfile::NamedTempFile {
         &format!("\n[executor]\nstale_cycles = {VM_STALL_STALE_CYCLES}\n"),
         1,
     );
-    assert_ne!(tolerant, shipped, "config/bdg.toml has no [executor] section");
+    assert_ne!(
+        tolerant, shipped,
+        "config/bdg.toml has no [executor] section"
+    );
     let mut file = tempfile::Builder::new()
         .suffix(".toml")
         .tempfile()

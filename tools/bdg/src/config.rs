@@ -1,9 +1,11 @@
 //! The launch configuration: one TOML for the whole stack. `[launch]` is the launcher's
 //! (core pinning of each process, and whether perception runs inside `bdg-inference`); `[rt]`
 //! and `[executor]` are handed to `bdg-rt` unchanged; `[perception]` to `bdg-perception`;
-//! `[inference]` to `bdg-inference`. The shipped `config/bdg.toml` is built into the binary,
-//! so `bdg` runs from any directory; the children get the effective configuration as files in
-//! the run's own directory, never a path relative to where `bdg` was started.
+//! `[inference]` to `bdg-inference`; `[hand_bridge]` and `[camera]` belong to
+//! `bdg-hand-bridge` and `bdg-camera`, which `bdg` does not start. The shipped `config/bdg.toml`
+//! is built into the binary, so `bdg` runs from any directory; the children get the effective
+//! configuration as files in the run's own directory, never a path relative to where `bdg` was
+//! started.
 //!
 //! Every input the launcher reads (this file, a scene) is checked before any process starts,
 //! and a bad one is reported in one line naming the file, the field and the rule.
@@ -68,6 +70,9 @@ pub struct StackConfig {
     /// `bdg-hand-bridge`'s settings (the hands on the robot); `bdg` starts no bridge, so they
     /// are not read here: bdg-hand-bridge checks them when it starts.
     pub hand_bridge: toml::Table,
+    /// `bdg-camera`'s intrinsics and mount (bdg_camera::CameraConfig); `bdg` starts no camera
+    /// source of its own (the simulator renders), so bdg-camera checks them when it starts.
+    pub camera: toml::Table,
 }
 
 impl StackConfig {

@@ -5,6 +5,8 @@
 //!   Schemas, [`schemas`], [`json`]) and the camera, the cloud and the robot as Foxglove's
 //!   well-known protobuf messages ([`visual`]), so Foxglove and any MCAP reader open it.
 //! - [`reader`]: opening a recording (a one-line error for anything that is not a complete one).
+//! - [`camera_frames`]: a recording's camera frames read back bit for bit (`bdg-camera --from`,
+//!   the dataset builder).
 //! - [`recover`]: a file left by a killed recorder → a valid MCAP of every complete chunk.
 //! - [`trial_writer`]: a recording written message by message, without a running stack.
 //! - [`replay`]: the recorded inputs fed to `Executor::step` cycle by cycle, the commands compared
@@ -15,6 +17,7 @@
 //!
 //! [`topics::CHANNELS`] lists every channel once.
 
+pub mod camera_frames;
 pub mod cli;
 pub mod json;
 pub mod reader;
