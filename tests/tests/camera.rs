@@ -7,7 +7,8 @@
 //! `[perception]`, same input: the pipeline is deterministic, so nothing may differ, not even
 //! by one float epsilon). A truncated file, a file without camera frames, a last frame whose
 //! depth image is smaller than its colour image, and a frame without intrinsics (none
-//! configured) each get one line, exit code 1, and publish nothing.
+//! configured) each get one line, exit code 1, and publish nothing; the `[camera]` table gives
+//! the intrinsics a recording lacks, and the mount when asked to override the recorded one.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -348,6 +349,113 @@ fn refused(file: &Path, extra: &[&str]) -> String {
     frames.for_each_new(|_| received += 1).expect("frames");
     assert_eq!(received, 0, "a refused file published frames");
     stderr
+}
+
+/// Replay `file` at 120 Hz with `EXTRA…` to this test's subscriber; the intrinsics and mount of
+/// every frame it saw, and bdg-camera's stdout.
+fn replayed_calibration(
+    file: &Path,
+    tag: &str,
+    extra: &[&str],
+) -> (Vec<(shm_schema::Intrinsics, shm_schema::Pose)>, String) {
+    let prefix = unique_prefix(&format!("camera-config-{tag}"));
+    let names = ServiceNames::new(&prefix).expect("prefix");
+    let node = open_node(&format!("camera-config-{}", std::process::id())).expect("node");
+    let frames = Subscriber::<RgbdFrame>::for_topic(&node, &names).expect("frames");
+    let mut args = vec!["--from".to_string(), path_str(file).to_string()];
+    args.extend([
+        "--prefix".to_string(),
+        prefix,
+        "--rate".into(),
+        "120".into(),
+    ]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let replay = camera(args);
+    let mut seen = Vec::new();
+    while !replay.is_finished() {
+        frames
+            .for_each_new(|f| seen.push((f.intrinsics, f.camera_in_torso)))
+            .expect("frames");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    frames
+        .for_each_new(|f| seen.push((f.intrinsics, f.camera_in_torso)))
+        .expect("frames");
+    let (code, stdout, stderr) = replay.join().expect("bdg-camera");
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(!seen.is_empty(), "no frame seen");
+    (seen, stdout)
+}
+
+#[test]
+fn the_camera_table_gives_what_a_recording_lacks_and_what_the_user_overrides() {
+    let file = trial();
+    let recorded = recorded(file);
+    let first = recorded.frames.values().next().expect("a frame");
+    // A camera recalibrated and mounted 2 cm higher than in the recording (bdg-camera reads
+    // only [camera]).
+    let k = shm_schema::Intrinsics {
+        fx: 600.5,
+        fy: 601.5,
+        cx: 321.25,
+        cy: 239.75,
+    };
+    let mount = shm_schema::Pose {
+        translation_m: [
+            first.translation[0],
+            first.translation[1],
+            first.translation[2] + 0.02,
+        ],
+        rotation_xyzw: first.rotation,
+    };
+    let dir = scratch_dir("camera-config");
+    let config = dir.join("camera.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[camera]\nintrinsics = {{ fx_px = {:?}, fy_px = {:?}, cx_px = {:?}, cy_px = {:?} }}\n\
+             camera_in_torso = {{ translation_m = {:?}, rotation_xyzw = {:?} }}\n",
+            k.fx, k.fy, k.cx, k.cy, mount.translation_m, mount.rotation_xyzw
+        ),
+    )
+    .expect("write");
+    let config_arg = path_str(&config);
+
+    let no_calibration = dir.join("no_calibration.mcap");
+    rewrite(file, &no_calibration, |topic, _, data| {
+        (topic != "/camera/calibration").then(|| data.to_vec())
+    });
+    let (seen, stdout) =
+        replayed_calibration(&no_calibration, "fallback", &["--config", config_arg]);
+    let count = recorded.frames.len();
+    assert!(
+        stdout.contains(&format!("done: {count} frames published")),
+        "{stdout}"
+    );
+    for (intrinsics, pose) in &seen {
+        assert_eq!(
+            *intrinsics, k,
+            "the configured intrinsics, for want of recorded ones"
+        );
+        assert_eq!(pose.translation_m, first.translation, "the recorded mount");
+    }
+
+    let (seen, _) = replayed_calibration(
+        file,
+        "override",
+        &["--config", config_arg, "--mount-from-config"],
+    );
+    for (intrinsics, pose) in &seen {
+        assert_eq!(
+            *pose, mount,
+            "the configured mount, overriding the recorded one"
+        );
+        assert_eq!(
+            intrinsics.fx.to_bits(),
+            first.k[0].to_bits(),
+            "the recorded intrinsics"
+        );
+    }
 }
 
 #[test]

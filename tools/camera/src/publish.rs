@@ -43,7 +43,8 @@ pub struct PublishReport {
     pub stopped: bool,
 }
 
-/// Most a rate may be: twice the 15 Hz head camera's rate, with margin for a faster camera.
+/// Most a `--rate` may be: eight times the head camera's 15 Hz, for fast replays; beyond it
+/// perception skips nearly every frame anyway.
 pub const MAX_RATE_HZ: f64 = 120.0;
 
 /// Check a `--rate`.
