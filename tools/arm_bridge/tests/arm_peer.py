@@ -229,6 +229,8 @@ def main() -> None:
             for name, reader in readers.items():
                 for cmd in reader.take(N=64):
                     got = True
+                    if not isinstance(cmd, LowCmd_):
+                        continue  # a writer that went away (CycloneDDS's InvalidSample)
                     ok = crc_of_c_image(pack_low_cmd(cmd)) == cmd.crc
                     enabled = [i for i, m in enumerate(cmd.motor_cmd) if m.mode != 0]
                     arm = [cmd.motor_cmd[i] for i in ARM_MOTORS]

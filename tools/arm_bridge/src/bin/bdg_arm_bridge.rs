@@ -117,6 +117,7 @@ fn run() -> Result<()> {
     let mut last_release = None;
     let mut sent = 0u64;
     let mut matched_logged = false;
+    let mut waiting_logged = false;
     let stale_after_ns = config.stale_after_ns();
     let mut deadline = Instant::now();
 
@@ -153,7 +154,18 @@ fn run() -> Result<()> {
         let fault =
             has_status && ExecutorState::from_u32(status.state) == Some(ExecutorState::Fault);
         let stopping = stop.load(Ordering::SeqCst) || failure.is_some();
-        let decision = gate.step(has_command.then_some(&command), fault, stopping);
+        // Commands are taken only once the robot's state (and its mode_machine) is known, so
+        // the weight never ramps in unsent.
+        let robot_known = low_state_received_ns.is_some();
+        if has_command && !robot_known && !waiting_logged {
+            waiting_logged = true;
+            eprintln!("bdg-arm-bridge: executor commands wait for the first rt/lowstate");
+        }
+        let decision = gate.step(
+            (has_command && robot_known).then_some(&command),
+            fault,
+            stopping,
+        );
         match decision {
             Decision::Wait => {}
             Decision::Done => break,
@@ -176,15 +188,10 @@ fn run() -> Result<()> {
                     }
                     last_release = releasing;
                 }
-                if low_state_received_ns.is_some() {
-                    let cmd = low_cmd(&config, &targets_rad, weight, low_state.mode_machine);
-                    match dds.write(cmd) {
-                        Ok(()) => sent += 1,
-                        Err(error) => drop(failure.get_or_insert(error.into())),
-                    }
-                } else if sent == 0 && releasing.is_none() {
-                    // Never command a robot whose state (and mode_machine) is unknown.
-                    eprintln!("bdg-arm-bridge: a command came before any rt/lowstate: not sent");
+                let cmd = low_cmd(&config, &targets_rad, weight, low_state.mode_machine);
+                match dds.write(cmd) {
+                    Ok(()) => sent += 1,
+                    Err(error) => drop(failure.get_or_insert(error.into())),
                 }
             }
         }
@@ -208,18 +215,21 @@ fn run() -> Result<()> {
         if now_feed != feed && !(feed == Feed::Waiting && now_feed == Feed::Stale) {
             match now_feed {
                 Feed::Fresh => eprintln!("bdg-arm-bridge: publishing JointState"),
-                _ => eprintln!(
-                    "bdg-arm-bridge: JointState withheld (stale): LowState {} ms old, HandState \
-                     {}",
-                    low_state_received_ns
-                        .map(|at| format!("{:.0}", now_ns.saturating_sub(at) as f64 * 1e-6))
-                        .unwrap_or_else(|| "never".into()),
-                    if has_hands {
-                        "received"
-                    } else {
-                        "never received"
-                    }
-                ),
+                _ => {
+                    let age = |at: Option<u64>| {
+                        at.map(|at| {
+                            format!("{:.0} ms old", now_ns.saturating_sub(at) as f64 * 1e-6)
+                        })
+                        .unwrap_or_else(|| "never received".into())
+                    };
+                    let stale_hand = has_hands && hands.hands.iter().any(|h| h.stale != 0);
+                    eprintln!(
+                        "bdg-arm-bridge: JointState withheld (stale): LowState {}, HandState {}{}",
+                        age(low_state_received_ns),
+                        age(has_hands.then_some(hands.header.stamp_ns)),
+                        if stale_hand { " (a hand is stale)" } else { "" }
+                    )
+                }
             }
         }
         if now_feed == Feed::Fresh || feed != Feed::Waiting {
