@@ -175,7 +175,7 @@ impl Image {
     }
 
     fn pad_to(&mut self, align: usize) {
-        while self.bytes.len() % align != 0 {
+        while !self.bytes.len().is_multiple_of(align) {
             self.bytes.push(0);
         }
     }
@@ -520,9 +520,11 @@ mod tests {
 
     #[test]
     fn c_layout_pads_after_mode_pr_and_mode_machine_but_the_wire_does_not() {
-        let mut cmd = LowCmd::default();
-        cmd.mode_pr = 0xAA;
-        cmd.mode_machine = 0xBB;
+        let mut cmd = LowCmd {
+            mode_pr: 0xAA,
+            mode_machine: 0xBB,
+            ..LowCmd::default()
+        };
         cmd.motor_cmd[0].mode = 0xCC;
         cmd.motor_cmd[0].q = 1.0;
         let c = image(Layout::C, |o| cmd.write(o));
@@ -535,10 +537,12 @@ mod tests {
 
     #[test]
     fn low_state_round_trips_through_the_wire_in_both_byte_orders() {
-        let mut state = LowState::default();
-        state.version = [7, 9];
-        state.mode_machine = 6;
-        state.tick = 123_456;
+        let mut state = LowState {
+            version: [7, 9],
+            mode_machine: 6,
+            tick: 123_456,
+            ..LowState::default()
+        };
         state.imu_state.temperature = -3;
         for (i, m) in state.motor_state.iter_mut().enumerate() {
             m.mode = i as u8;
