@@ -68,6 +68,9 @@ pub struct StackConfig {
     /// `bdg-hand-bridge`'s settings (the hands on the robot); `bdg` starts no bridge, so they
     /// are not read here: bdg-hand-bridge checks them when it starts.
     pub hand_bridge: toml::Table,
+    /// `bdg-arm-bridge`'s settings (the arms on the robot); like the hand bridge's, not read
+    /// here: bdg-arm-bridge checks them when it starts.
+    pub arm_bridge: toml::Table,
 }
 
 impl StackConfig {

@@ -1,0 +1,195 @@
+//! `bdg-arm-bridge` with the real executor: `bdg-rt` runs on the wall clock, the test stands
+//! in for the hand bridge (HandState and HandSense, 50 Hz, on a thread of its own), and a
+//! CycloneDDS peer on 127.0.0.1 (`tools/arm_bridge/tests/arm_peer.py`) stands in for the H1-2.
+//! When the peer stops publishing `rt/lowstate`, the bridge withholds JointState, the executor
+//! faults on stale robot state within its 2 cycles, and the bridge, seeing the Fault, ramps
+//! the arm_sdk weight down to 0.
+//!
+//! Needs Python with the pinned cyclonedds (`.ci/run` makes `target/py`; BDG_PYTHON overrides).
+
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use bdg_arm_bridge::testkit::{domain_for, Bridge, Peer};
+use bdg_tests::{binary, unique_prefix};
+use shm_schema::ports::{open_node, Publisher, Subscriber};
+use shm_schema::{
+    source, ExecutorState, ExecutorStatus, HandSense, HandState, Header, JointState,
+    OperatorCommand, OperatorCommandKind, ReasonCode, ServiceNames, Zeroable,
+};
+
+/// `bdg-rt`, killed on drop.
+struct Rt(Child);
+
+impl Drop for Rt {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Publish fresh HandState and HandSense (hands at 0 rad, open; no force, no touch) every
+/// 20 ms until `stop`.
+fn stand_in_hand_bridge(names: ServiceNames, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let node = open_node("bdg-test-hand-stand-in").expect("node");
+        let state_pub = Publisher::<HandState>::for_topic(&node, &names).expect("publisher");
+        let sense_pub = Publisher::<HandSense>::for_topic(&node, &names).expect("publisher");
+        let mut state = HandState::zeroed();
+        let mut sense = Box::new(HandSense::zeroed());
+        let mut deadline = Instant::now();
+        let mut seq = 0;
+        while !stop.load(Ordering::SeqCst) {
+            seq += 1;
+            let header = Header::now(seq, source::HARDWARE);
+            state.header = header;
+            for hand in &mut state.hands {
+                hand.stamp_ns = header.stamp_ns;
+                hand.connected = 1;
+            }
+            sense.header = header;
+            state_pub.publish(&state).expect("publish HandState");
+            sense_pub.publish(&sense).expect("publish HandSense");
+            deadline += Duration::from_millis(20);
+            if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+    })
+}
+
+#[test]
+fn a_silent_robot_faults_the_executor_within_two_cycles_and_the_weight_ramps_out() {
+    let mut peer = Peer::start(domain_for(9));
+    let prefix = unique_prefix("arm-bridge");
+    let names = ServiceNames::new(&prefix).expect("prefix");
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let node = open_node("bdg-test-arm-bridge").expect("node");
+    let status_sub = Subscriber::<ExecutorStatus>::for_topic(&node, &names).expect("status");
+    let joint_sub = Subscriber::<JointState>::for_topic(&node, &names).expect("joint state");
+    let operator_pub = Publisher::<OperatorCommand>::for_topic(&node, &names).expect("operator");
+
+    let dir = std::env::temp_dir().join(&prefix);
+    std::fs::create_dir_all(&dir).expect("run directory");
+    let rt_config = dir.join("rt.toml");
+    std::fs::write(&rt_config, "[rt]\nfifo_priority = 80\nlock_memory = true\n").expect("rt.toml");
+    // Both robot-side streams first, then the executor, so it never starts on half of them.
+    let stop = Arc::new(AtomicBool::new(false));
+    let hands = stand_in_hand_bridge(names.clone(), Arc::clone(&stop));
+    let bridge = Bridge::start(
+        &binary("bdg-arm-bridge"),
+        &prefix,
+        peer.domain,
+        "ramp_in_s = 0.5\nramp_out_s = 0.5",
+        true,
+    );
+    let mut joints = JointState::zeroed();
+    let until = Instant::now() + Duration::from_secs(20);
+    while !joint_sub.latest_into(&mut joints).expect("joint state") {
+        assert!(
+            Instant::now() < until,
+            "the bridge never published JointState:\n{}",
+            bridge.text()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _rt = Rt(Command::new(binary("bdg-rt"))
+        .args(["--prefix", &prefix, "--config"])
+        .arg(&rt_config)
+        .stdin(Stdio::null())
+        .spawn()
+        .expect("bdg-rt starts"));
+
+    // The executor runs in Idle on both streams and commands the measured arms; the weight
+    // ramps in. A stale fault before the stall (the machine stalled, as CI does now and then)
+    // is re-armed, at most twice.
+    let mut status = ExecutorStatus::zeroed();
+    let until = Instant::now() + Duration::from_secs(30);
+    let mut rearms = 0;
+    loop {
+        status_sub.latest_into(&mut status).expect("status");
+        let weight_in = peer.received().last().is_some_and(|r| r.weight == 1.0);
+        match ExecutorState::from_u32(status.state) {
+            Some(ExecutorState::Idle) if status.cycle > 25 && weight_in => break,
+            Some(ExecutorState::Fault) if rearms < 2 => {
+                println!("rearming after a fault before the stall: {}", status.fault);
+                rearms += 1;
+                let mut rearm = OperatorCommand::zeroed();
+                rearm.header = Header::now(rearms, source::LAUNCHER);
+                rearm.command = OperatorCommandKind::Rearm as u32;
+                operator_pub.publish(&rearm).expect("publish Rearm");
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            _ => {}
+        }
+        assert!(
+            Instant::now() < until,
+            "the executor never ran in Idle with the weight in: {}\n{}",
+            status.fault,
+            bridge.text()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let received = peer.received();
+    assert!(received.iter().all(|r| r.crc_ok && r.topic == "rt/arm_sdk"));
+
+    // The robot goes silent: the executor's cycle when the last JointState came, then the
+    // cycle of the fault.
+    peer.send("stop");
+    let stopped = Instant::now();
+    let mut last_state_cycle = status.cycle;
+    let until = Instant::now() + Duration::from_secs(10);
+    let fault = loop {
+        status_sub.latest_into(&mut status).expect("status");
+        if joint_sub.latest_into(&mut joints).expect("joint state") {
+            last_state_cycle = status.cycle;
+        }
+        if ExecutorState::from_u32(status.state) == Some(ExecutorState::Fault) {
+            break status;
+        }
+        assert!(
+            Instant::now() < until,
+            "no Fault after the robot went silent: {status:?}"
+        );
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    let reason = fault.fault;
+    println!(
+        "last JointState at executor cycle {last_state_cycle}, Fault at cycle {}: {reason}",
+        reason.cycle
+    );
+    assert_eq!(reason.code(), ReasonCode::StaleRobotState, "{reason}");
+    assert_eq!((reason.value, reason.limit), (2.0, 2.0), "{reason}");
+    // The status the test holds lags the executor by at most one cycle.
+    assert!(
+        reason.cycle <= last_state_cycle + 3,
+        "Fault at cycle {}, {} cycles after the last JointState (cycle {last_state_cycle})",
+        reason.cycle,
+        reason.cycle - last_state_cycle
+    );
+
+    // The executor's Fault reaches the bridge: the weight ramps down to 0.
+    let zero = peer.wait_for_command("weight 0", Duration::from_secs(10), |r| {
+        r.at > stopped && r.weight == 0.0
+    });
+    let weights: Vec<f32> = peer
+        .received()
+        .iter()
+        .filter(|r| r.at > stopped && r.at <= zero.at)
+        .map(|r| r.weight)
+        .collect();
+    assert!(
+        weights.windows(2).all(|w| w[1] <= w[0]) && weights.iter().any(|w| *w > 0.0 && *w < 1.0),
+        "a falling ramp: {weights:?}"
+    );
+    bridge.wait_for_line(
+        "releasing the arms (weight to 0 over 0.50 s, holding the last targets): the executor \
+         is in Fault",
+        Duration::from_secs(5),
+    );
+    stop.store(true, Ordering::SeqCst);
+    hands.join().expect("stand-in thread");
+    let _ = std::fs::remove_dir_all(&dir);
+}
