@@ -49,7 +49,7 @@ pub struct LowCmd {
     pub motor_cmd: [MotorCmd; MOTOR_SLOTS],
     /// Unused.
     pub reserve: [u32; 4],
-    /// [`crc32_words`] of the C image without this field.
+    /// [`crate::crc::crc32_words`] of the C image without this field.
     pub crc: u32,
 }
 
@@ -112,7 +112,7 @@ pub struct LowState {
     pub wireless_remote: [u8; 40],
     /// Unused.
     pub reserve: [u32; 4],
-    /// [`crc32_words`] of the C image without this field.
+    /// [`crate::crc::crc32_words`] of the C image without this field.
     pub crc: u32,
 }
 
@@ -253,7 +253,7 @@ impl LowCmd {
     pub fn computed_crc(&self) -> u32 {
         let mut image = Image::new(Layout::C);
         self.write(&mut image);
-        crc_of_c_image(image.bytes())
+        crate::crc::crc_of_c_image(image.bytes())
     }
 
     /// Decode an XCDR1 body.
@@ -368,7 +368,7 @@ impl LowState {
     pub fn computed_crc(&self) -> u32 {
         let mut image = Image::new(Layout::C);
         self.write(&mut image);
-        crc_of_c_image(image.bytes())
+        crate::crc::crc_of_c_image(image.bytes())
     }
 
     /// Decode an XCDR1 body.
@@ -471,33 +471,6 @@ impl<'a> Reader<'a> {
     }
 }
 
-/// The SDK's CRC32 over `words`: polynomial 0x04C11DB7, initial value 0xFFFFFFFF, each word's
-/// bits taken most significant first, no reflection and no final xor.
-pub fn crc32_words(words: impl IntoIterator<Item = u32>) -> u32 {
-    const POLYNOMIAL: u32 = 0x04C1_1DB7;
-    let mut crc = 0xFFFF_FFFFu32;
-    for word in words {
-        for bit in (0..32).rev() {
-            let feedback = (crc >> 31) ^ ((word >> bit) & 1);
-            crc <<= 1;
-            if feedback == 1 {
-                crc ^= POLYNOMIAL;
-            }
-        }
-    }
-    crc
-}
-
-/// CRC of a C image whose last 4 bytes are the crc field: the little-endian words before it.
-fn crc_of_c_image(image: &[u8]) -> u32 {
-    let covered = &image[..image.len().saturating_sub(4)];
-    crc32_words(
-        covered
-            .chunks_exact(4)
-            .map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]])),
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -592,32 +565,6 @@ mod tests {
         sizes.extend([1; 40]);
         sizes.extend([4; 5]);
         sizes
-    }
-
-    #[test]
-    fn the_crc_is_crc32_mpeg2_over_each_words_big_endian_bytes() {
-        // Reference: CRC-32/MPEG-2 (same polynomial and initial value, MSB first) has the
-        // catalogued check value 0x0376E6E7 for the ASCII bytes "123456789"; over whole words
-        // the same computation over "12345678" + "9\0\0\0" differs, so check the 8-byte prefix
-        // against a bytewise table-free MPEG-2 written independently here.
-        fn mpeg2(bytes: &[u8]) -> u32 {
-            let mut crc = 0xFFFF_FFFFu32;
-            for &byte in bytes {
-                crc ^= u32::from(byte) << 24;
-                for _ in 0..8 {
-                    crc = if crc & 0x8000_0000 != 0 {
-                        (crc << 1) ^ 0x04C1_1DB7
-                    } else {
-                        crc << 1
-                    };
-                }
-            }
-            crc
-        }
-        assert_eq!(mpeg2(b"123456789"), 0x0376_E6E7, "the reference itself");
-        let words = [u32::from_be_bytes(*b"1234"), u32::from_be_bytes(*b"5678")];
-        assert_eq!(crc32_words(words), mpeg2(b"12345678"));
-        assert_eq!(crc32_words([]), 0xFFFF_FFFF);
     }
 
     #[test]

@@ -1,8 +1,8 @@
 //! `bdg-arm-bridge`: the Unitree H1-2's two 7-DoF arms over DDS, standing in for the
 //! simulator's arms on the stack's shared-memory services.
 //!
-//! - [`idl`]: the unitree_hg `LowCmd_` / `LowState_` types, their CDR, their C image and the
-//!   SDK's CRC32.
+//! - [`idl`]: the unitree_hg `LowCmd_` / `LowState_` types, their CDR and their C image.
+//! - [`crc`]: the SDK's CRC32 over a message's C image.
 //! - [`config`]: the `[arm_bridge]` table of `config/bdg.toml`.
 //! - [`safety`]: when the executor's targets are sent and how the arms are let go (the
 //!   arm_sdk weight ramps).
@@ -19,6 +19,7 @@
 //! so the executor faults on stale robot state within its 2 cycles.
 
 pub mod config;
+pub mod crc;
 pub mod dds;
 pub mod idl;
 pub mod safety;
