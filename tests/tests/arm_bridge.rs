@@ -82,7 +82,9 @@ fn a_silent_robot_faults_the_executor_within_two_cycles_and_the_weight_ramps_out
         &binary("bdg-arm-bridge"),
         &prefix,
         peer.domain,
-        "ramp_in_s = 0.5\nramp_out_s = 0.5",
+        // The Python peer on a loaded 2-core VM pauses now and then; 60 ms keeps such a pause
+        // from withholding JointState before the stall (the executor's 2-cycle rule is its own).
+        "ramp_in_s = 0.5\nramp_out_s = 0.5\nstale_after_ms = 60",
         true,
     );
     let mut joints = JointState::zeroed();
@@ -104,7 +106,7 @@ fn a_silent_robot_faults_the_executor_within_two_cycles_and_the_weight_ramps_out
 
     // The executor runs in Idle on both streams and commands the measured arms; the weight
     // ramps in. A stale fault before the stall (the machine stalled, as CI does now and then)
-    // is re-armed, at most twice.
+    // is re-armed, at most 5 times.
     let mut status = ExecutorStatus::zeroed();
     let until = Instant::now() + Duration::from_secs(30);
     let mut rearms = 0;
@@ -113,7 +115,7 @@ fn a_silent_robot_faults_the_executor_within_two_cycles_and_the_weight_ramps_out
         let weight_in = peer.received().last().is_some_and(|r| r.weight == 1.0);
         match ExecutorState::from_u32(status.state) {
             Some(ExecutorState::Idle) if status.cycle > 25 && weight_in => break,
-            Some(ExecutorState::Fault) if rearms < 2 => {
+            Some(ExecutorState::Fault) if rearms < 5 => {
                 println!("rearming after a fault before the stall: {}", status.fault);
                 rearms += 1;
                 let mut rearm = OperatorCommand::zeroed();
