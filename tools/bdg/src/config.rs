@@ -1,8 +1,8 @@
 //! The launch configuration: one TOML for the whole stack. `[launch]` is the launcher's
 //! (core pinning of each process, and whether perception runs inside `bdg-inference`); `[rt]`
 //! and `[executor]` are handed to `bdg-rt` unchanged; `[perception]` to `bdg-perception`;
-//! `[inference]` to `bdg-inference`; `[hand_bridge]` and `[camera]` belong to
-//! `bdg-hand-bridge` and `bdg-camera`, which `bdg` does not start. The shipped `config/bdg.toml`
+//! `[inference]` to `bdg-inference`; `[hand_bridge]`, `[arm_bridge]` and `[camera]` belong to
+//! the bridges and `bdg-camera`, which `bdg` does not start. The shipped `config/bdg.toml`
 //! is built into the binary, so `bdg` runs from any directory; the children get the effective
 //! configuration as files in the run's own directory, never a path relative to where `bdg` was
 //! started.
@@ -73,6 +73,9 @@ pub struct StackConfig {
     /// `bdg-camera`'s intrinsics and mount (bdg_camera::CameraConfig); `bdg` starts no camera
     /// source of its own (the simulator renders), so bdg-camera checks them when it starts.
     pub camera: toml::Table,
+    /// `bdg-arm-bridge`'s settings (the arms on the robot); like the hand bridge's, not read
+    /// here: bdg-arm-bridge checks them when it starts.
+    pub arm_bridge: toml::Table,
 }
 
 impl StackConfig {
