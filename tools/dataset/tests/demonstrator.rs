@@ -1,16 +1,20 @@
 //! The demonstrator on the default 2 kg box: proposals are solved and distinct, the default
 //! one lifts and holds (kept), its annotation is the first Lift cycle with the box still down,
-//! and the recording the trial writer made holds every cycle and the sparse camera frames.
+//! and the recording the trial writer made holds every cycle and the sparse camera frames. Read
+//! back as the builder reads it, the recording gives the same annotation (cycle and joints, bit
+//! for bit), and `bdg replay`'s reconstruction reproduces every command: the in-process trial
+//! stamps a cycle's inputs and outputs with one instant, which the reader must not shift by one.
 
-use bdg_dataset::annotate::MAX_ANNOTATION_LIFT_M;
+use bdg_dataset::annotate::{annotate, MAX_ANNOTATION_LIFT_M};
 use bdg_dataset::demonstrator::{demonstrate, propose};
 use bdg_dataset::trial::TrialRecording;
 use bdg_model::grasp::ObjectGeometry;
 use bdg_model::RobotModel;
 use bdg_record::reader::Recording;
 use bdg_record::recorder::{RecorderOptions, RecordingInfo};
+use bdg_record::replay::{reconstruct, replay, ReplayOutcome};
 use bdg_record::trial_writer::TrialWriter;
-use bdg_rt::executor::ExecutorConfig;
+use bdg_rt::executor::{Executor, ExecutorConfig};
 use bdg_sim::{SceneConfig, SimWorld};
 use shm_schema::{ObjectTruth, ServiceNames, Zeroable};
 
@@ -102,5 +106,22 @@ fn the_default_box_is_demonstrated_kept_annotated_and_recorded() {
     };
     let start_z = lift_at(1);
     assert!(lift_at(annotated.cycle) - start_z < MAX_ANNOTATION_LIFT_M);
+
+    // The builder's reading: the same cycle, the same measured joints.
+    let read = bdg_dataset::trial_file::TrialRecording::open(&path).expect("the builder reads it");
+    let rebuilt = annotate("default_box/p01/g1", &read.cycles, None).expect("annotated from file");
+    assert_eq!(rebuilt.cycle, annotated.cycle);
+    assert_eq!(rebuilt.joints_rad, annotated.joints_rad);
+
+    // The replay: every recorded command reproduced by the executor on the recorded inputs.
+    let input = reconstruct(&recording).expect("reconstructed");
+    let executor = Executor::new(&model, config).expect("executor");
+    match replay(&input, executor) {
+        ReplayOutcome::Identical { commands, cycles } => {
+            assert_eq!(cycles, outcome.cycles);
+            assert!(commands > 100, "{commands} commands");
+        }
+        other => panic!("the in-process recording does not replay: {other:?}"),
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

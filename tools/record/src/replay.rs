@@ -7,9 +7,10 @@
 //! - cycles: one `ExecutorStatus` per cycle, `cycle` = 1, 2, …; the cycle's `JointCommand` is
 //!   the one published just before its status (a cycle publishes its command, then its status);
 //! - the cycle read its inputs before it published anything, so it saw the newest robot state
-//!   stamped before its first output; `JointCommand.state_seq` (the state it accepted) settles
-//!   the case of a state that was published while the cycle was computing (wall clock only: in
-//!   lock-step the robot waits for the command);
+//!   stamped at or before its first output (at: the in-process lock-step trial stamps a cycle's
+//!   inputs and outputs with one simulated instant); `JointCommand.state_seq` (the state it
+//!   accepted) settles the case of a state that was published while the cycle was computing
+//!   (wall clock only: in lock-step the robot waits for the command);
 //! - a goal or operator command arrived in the first cycle whose outputs come after its stamp,
 //!   or the next one if only the next one's status reacts to it (a rejection counted, the goal
 //!   started, the state entered);
@@ -214,10 +215,10 @@ fn sorted_by_stamp<T>(mut items: Vec<T>, stamp: impl Fn(&T) -> u64) -> Vec<T> {
     items
 }
 
-/// Index of the last item whose stamp is before `before` (items sorted by stamp).
-fn last_before<T>(items: &[T], stamp: impl Fn(&T) -> u64, before: u64) -> Option<usize> {
+/// Index of the last item stamped at or before `until` (items sorted by stamp).
+fn last_until<T>(items: &[T], stamp: impl Fn(&T) -> u64, until: u64) -> Option<usize> {
     items
-        .partition_point(|item| stamp(item) < before)
+        .partition_point(|item| stamp(item) <= until)
         .checked_sub(1)
 }
 
@@ -355,7 +356,7 @@ pub fn reconstruct(recording: &Recording) -> Result<ReplayInput, RecordError> {
             // No state accepted or rejected yet: the executor had received none.
             continue;
         }
-        let mut state = last_before(&joint_states, |s| s.header.stamp_ns, out_start[n]);
+        let mut state = last_until(&joint_states, |s| s.header.stamp_ns, out_start[n]);
         let mut corrected = false;
         if let (Some(candidate), Some(command)) = (state, command) {
             if !rejected_robot && joint_states[candidate].header.seq != command.state_seq {
@@ -372,7 +373,7 @@ pub fn reconstruct(recording: &Recording) -> Result<ReplayInput, RecordError> {
         let sense_limit = state
             .filter(|_| corrected)
             .map(|index| joint_states[index].header.seq);
-        let mut sense = last_before(&hand_senses, |s| s.header.stamp_ns, out_start[n]);
+        let mut sense = last_until(&hand_senses, |s| s.header.stamp_ns, out_start[n]);
         if let (Some(limit), Some(index)) = (sense_limit, sense) {
             sense = (0..=index)
                 .rev()
@@ -382,7 +383,8 @@ pub fn reconstruct(recording: &Recording) -> Result<ReplayInput, RecordError> {
         cycles[n].hand_sense = sense;
     }
 
-    let arrival = |stamp: u64| out_start.partition_point(|&start| start <= stamp);
+    // The first cycle whose outputs are not earlier than the message (same instant: in-process).
+    let arrival = |stamp: u64| out_start.partition_point(|&start| start < stamp);
     for (index, set) in grasp_sets.iter().enumerate() {
         let n = arrival(set.header.stamp_ns);
         let reacted = |n: usize| goal_reaction(&cycles, n, set.header.seq);
