@@ -45,7 +45,7 @@ impl std::fmt::Display for BuildReport {
         write!(
             f,
             "{} pairs ({} train, {} test) of {} objects from {} kept trials of {}; {} skipped \
-             (cloud not valid)",
+             (their first frame gave no valid 2048-point cloud)",
             self.pairs,
             self.train_pairs,
             self.test_pairs,

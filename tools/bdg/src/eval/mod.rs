@@ -227,6 +227,10 @@ fn evaluate(args: &RunArgs) -> Result<ExitCode> {
         None => Shard::WHOLE,
     };
     let model = checked_model(args.model.as_deref(), &config)?;
+    for variant in &variants {
+        // A variant's own checkpoint is checked before any trial starts, as the main one is.
+        checked_model(Some(&variant.model(&model)), &config)?;
+    }
     let settings = Settings {
         objects_file,
         objects: objects.iter().map(|o| o.name.clone()).collect(),

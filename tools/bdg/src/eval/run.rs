@@ -108,12 +108,13 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
         None => None,
     };
 
+    let model = trial.variant.model(context.model);
     let options = StackOptions {
         prefix: &prefix,
         scripted: false,
         // The baseline without DDPM loads no checkpoint.
         model: match config.inference.synthesis {
-            Synthesis::Ddpm => Some(context.model),
+            Synthesis::Ddpm => Some(model.as_path()),
             Synthesis::Analytic => None,
         },
         sampler: None,

@@ -2,6 +2,8 @@
 //! executor stages off, the sampler or candidate count, the grasp's source, what the camera
 //! gives, the object's physics — never a copy of the pipeline.
 
+use std::path::{Path, PathBuf};
+
 use anyhow::{bail, Result};
 use bdg_inference::serve::Synthesis;
 use bdg_sim::SceneConfig;
@@ -46,6 +48,9 @@ pub struct Variant {
     pub candidates: Option<usize>,
     /// Where the grasp comes from instead of `[inference] synthesis`.
     pub synthesis: Option<Synthesis>,
+    /// Another checkpoint shipped beside the default one (a file name in `inference/models/`)
+    /// instead of the evaluation's model.
+    pub model_file: Option<&'static str>,
     /// The cloud is the object's whole surface, published by the evaluator in perception's
     /// place (an oracle: what no single camera view gives).
     pub full_observation: bool,
@@ -61,12 +66,17 @@ const fn variant(name: &'static str, about: &'static str) -> Variant {
         sampler: None,
         candidates: None,
         synthesis: None,
+        model_file: None,
         full_observation: false,
         perturbation: Perturbation::NONE,
     }
 }
 
 const CAMERA_ERROR: Option<(f64, f64)> = Some((0.01, 1.0));
+
+/// The checkpoint trained by the `cpu` preset on the paper-size dataset, shipped beside the
+/// default one (trained on the ≥ 2000-grasp set).
+pub const PAPER_SIZE_MODEL: &str = "cpu-paper.safetensors";
 
 /// Every variant, in table order.
 pub const VARIANTS: &[Variant] = &[
@@ -95,6 +105,13 @@ pub const VARIANTS: &[Variant] = &[
         ..variant(
             "no_ddpm",
             "without DDPM: palms symmetric about the cloud's centroid, hands open (analytic, from the cloud only)",
+        )
+    },
+    Variant {
+        model_file: Some(PAPER_SIZE_MODEL),
+        ..variant(
+            "paper_size_model",
+            "the model trained on the paper-size dataset (352 grasps) instead of the ≥ 2000-grasp one",
         )
     },
     Variant {
@@ -186,6 +203,15 @@ pub fn by_name(name: &str) -> Option<Variant> {
 }
 
 impl Variant {
+    /// The checkpoint this variant runs: its own shipped file beside `model` (the evaluation's
+    /// checkpoint), else `model`.
+    pub fn model(&self, model: &Path) -> PathBuf {
+        match self.model_file {
+            Some(file) => bdg_inference::serve::shipped_model_path().with_file_name(file),
+            None => model.to_path_buf(),
+        }
+    }
+
     /// The stack configuration of this variant, from the base one; `seed` seeds the sampler.
     pub fn apply_to_config(&self, config: &mut StackConfig, seed: u64) -> Result<()> {
         crate::demo::apply_disabled(
@@ -279,6 +305,14 @@ mod tests {
             .apply_to_config(&mut config, 7)
             .unwrap();
         assert_eq!(config.inference.synthesis, Synthesis::Analytic);
+        let default_model = Path::new("/models/mine.safetensors");
+        assert_eq!(by_name("full").unwrap().model(default_model), default_model);
+        let other = by_name("paper_size_model").unwrap().model(default_model);
+        assert_eq!(
+            other,
+            bdg_inference::serve::shipped_model_path().with_file_name(PAPER_SIZE_MODEL)
+        );
+        assert!(other.is_file(), "{} is not shipped", other.display());
         let mut config = base.clone();
         by_name("best_of_1")
             .unwrap()
