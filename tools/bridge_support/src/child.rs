@@ -233,11 +233,11 @@ impl BridgeProcess {
         if live {
             command.arg("--i-know-the-robot-is-live");
         }
-        let mut child = command
+        command
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
+            .stderr(Stdio::piped());
+        let mut child = spawn_retrying_busy(&mut command)
             .unwrap_or_else(|error| panic!("{name} starts: {error}"));
         let output = Output::collect(child.stderr.take().expect("stderr"), name, quiet);
         BridgeProcess {
@@ -282,6 +282,27 @@ impl BridgeProcess {
                 return None;
             }
             std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+/// Spawn `command`, retrying for up to a second while the kernel says the file is busy.
+///
+/// An executable written by this process (a test's stand-in script) is refused with ETXTBSY
+/// while any child forked meanwhile by another test thread still holds the inherited write
+/// descriptor, until that child execs; the refusal is transient, so it is retried, and any
+/// other error is returned at once.
+fn spawn_retrying_busy(command: &mut Command) -> std::io::Result<Child> {
+    let until = Instant::now() + Duration::from_secs(1);
+    loop {
+        match command.spawn() {
+            Err(error)
+                if error.kind() == std::io::ErrorKind::ExecutableFileBusy
+                    && Instant::now() < until =>
+            {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            result => return result,
         }
     }
 }
