@@ -3,7 +3,8 @@
 //! record per trial; every failure has a cause, and the trials made to fail a known way get
 //! that cause (without the squeeze the palms only touch the box: no load after the lift; an
 //! object too small to segment: perception). A second run of the same command resumes (runs
-//! nothing) and gives the same table; shards merged give the table of the whole; a second
+//! nothing) and gives the same table; the folder run with fewer variants keeps the others
+//! aside and takes them back; shards merged give the table of the whole; a second
 //! evaluation with the same seed gives the same table.
 //!
 //! Whether the full system succeeds is not asserted: that is the model's quality, measured by
@@ -71,6 +72,31 @@ fn quick_evaluation_tables_causes_resume_merge_and_determinism() {
     // The same command again: nothing left to run, the same table.
     let again = quick(&first);
     assert!(again.stdout.contains("6 already done"), "{}", again.stdout);
+    assert_eq!(
+        std::fs::read_to_string(first.join("table.md")).unwrap(),
+        table
+    );
+
+    // The folder with one variant: nothing to run, the other two kept aside; with all three
+    // again they are taken back, and the table is the first one.
+    let first_arg = first.display().to_string();
+    let args = ["eval", "--quick", "--seed", "2026", "--out", &first_arg];
+    let one = run_bdg(&[&args[..], &["--variants", "full"]].concat(), LIMIT);
+    assert_eq!(one.code, Some(0), "{}\n{}", one.stdout, one.stderr);
+    assert!(
+        one.stdout.contains("2 trials (") && one.stdout.contains("2 already done"),
+        "{}",
+        one.stdout
+    );
+    assert!(
+        one.stdout
+            .contains("4 records of trials this plan does not hold"),
+        "{}",
+        one.stdout
+    );
+    assert_eq!(records(&first).len(), 2);
+    let back = quick(&first);
+    assert!(back.stdout.contains("6 already done"), "{}", back.stdout);
     assert_eq!(
         std::fs::read_to_string(first.join("table.md")).unwrap(),
         table

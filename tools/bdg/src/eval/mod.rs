@@ -3,13 +3,14 @@
 //! variant — with the failure taxonomy, a bar chart, resumable and shardable
 //! (`bdg eval merge` joins the parts into the table an unsharded run gives).
 
+mod folder;
 mod plan;
 mod report;
 mod run;
 pub mod variant;
 
-use std::io::{BufRead, BufReader, Write};
-use std::path::{Path, PathBuf};
+use std::io::Write;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
@@ -19,12 +20,12 @@ use anyhow::{bail, Context, Result};
 use bdg_model::signal::install_stop_handler;
 use bdg_sim::Split;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::{Deserialize, Serialize};
 
 use crate::config::StackConfig;
 use crate::dataset_generate::load_catalogue;
 use crate::stack::checked_model;
 use crate::trial::Criterion;
+use folder::{adopt_records, read_records, Settings};
 use plan::{PlannedTrial, Shard, TrialRecord};
 use run::{run_trial, TrialContext};
 
@@ -119,43 +120,6 @@ pub struct RunArgs {
     pub wall_timeout_s: f64,
 }
 
-/// What a run's trials depend on: a folder resumed with other settings is refused.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-struct Settings {
-    objects_file: String,
-    objects: Vec<String>,
-    variants: Vec<String>,
-    placements: usize,
-    trials: usize,
-    seed: u64,
-    model: String,
-    config: String,
-}
-
-fn read_records(path: &Path) -> Result<Vec<TrialRecord>> {
-    if !path.exists() {
-        return Ok(Vec::new());
-    }
-    let file =
-        std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut records = Vec::new();
-    for (number, line) in BufReader::new(file).lines().enumerate() {
-        let line = line.with_context(|| format!("cannot read {}", path.display()))?;
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str(&line) {
-            Ok(record) => records.push(record),
-            // A line cut short by a kill is the last one: that trial is run again.
-            Err(_) if line.ends_with('}') => {
-                bail!("{} line {}: not a trial record", path.display(), number + 1)
-            }
-            Err(_) => {}
-        }
-    }
-    Ok(records)
-}
-
 fn header(settings: &Settings, criterion: &Criterion) -> String {
     format!(
         "bdg eval — seed {}, objects {} ({}), {} placements × {} trials each, model {}; success = \
@@ -242,7 +206,7 @@ fn evaluate(args: &RunArgs) -> Result<ExitCode> {
         config: config_name,
     };
     let all = plan::plan(&objects, &variants, placements, trials, args.seed);
-    let mine: Vec<PlannedTrial> = all.into_iter().filter(|t| shard.has(t.index)).collect();
+    let mine: Vec<PlannedTrial> = all.iter().filter(|t| shard.has(t.index)).cloned().collect();
 
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
@@ -256,18 +220,19 @@ fn evaluate(args: &RunArgs) -> Result<ExitCode> {
                 settings_path.display()
             )
         })?;
-        if earlier != settings {
+        if let Some(what) = settings.differs_from(&earlier) {
             bail!(
-                "{} holds an evaluation with other settings ({}): use another --out",
+                "{} holds an evaluation with other {what} ({}): use another --out",
                 args.out.display(),
                 settings_path.display()
             );
         }
     }
+    let records_path = args.out.join("trials.jsonl");
+    let adopted = adopt_records(&args.out, &all)?;
     std::fs::write(&settings_path, serde_json::to_string_pretty(&settings)?)
         .with_context(|| format!("cannot write {}", settings_path.display()))?;
-    let records_path = args.out.join("trials.jsonl");
-    let mut records: Vec<TrialRecord> = read_records(&records_path)?
+    let mut records: Vec<TrialRecord> = adopted
         .into_iter()
         .filter(|r| mine.iter().any(|t| r.answers(t)))
         .collect();

@@ -59,6 +59,17 @@ pub struct PlannedTrial {
     pub seed: u64,
 }
 
+impl PlannedTrial {
+    /// Its placement as a record states it: x, y (m) and yaw (degrees), torso frame.
+    pub fn placement_xy_yaw(&self) -> [f64; 3] {
+        [
+            self.placement.x_m,
+            self.placement.y_m,
+            self.placement.yaw_rad.to_degrees(),
+        ]
+    }
+}
+
 /// A 64-bit mix (splitmix64's finaliser): seeds of neighbouring trials share no bits.
 fn mix(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -147,12 +158,20 @@ pub struct TrialRecord {
 }
 
 impl TrialRecord {
-    /// Whether this record is the result of `planned` (same trial, same seed).
+    /// Whether this record is the result of `planned`: the same variant, object, placement,
+    /// trial and seed, wherever the trial stood in the plan of the run that made it (a plan
+    /// with more trials per placement or more variants holds the same trials at other
+    /// positions, so a folder can grow towards the whole protocol).
     pub fn answers(&self, planned: &PlannedTrial) -> bool {
-        self.index == planned.index
-            && self.variant == planned.variant.name
+        let same_placement = self
+            .placement_xy_yaw
+            .iter()
+            .zip(planned.placement_xy_yaw())
+            .all(|(recorded, planned)| (recorded - planned).abs() <= 1e-9);
+        self.variant == planned.variant.name
             && self.object == planned.object.name
             && self.placement_index == planned.placement_index
+            && same_placement
             && self.trial == planned.trial
             && self.seed == planned.seed
     }

@@ -186,11 +186,7 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
         variant: trial.variant.name.to_string(),
         object: trial.object.name.clone(),
         placement_index: trial.placement_index,
-        placement_xy_yaw: [
-            trial.placement.x_m,
-            trial.placement.y_m,
-            trial.placement.yaw_rad.to_degrees(),
-        ],
+        placement_xy_yaw: trial.placement_xy_yaw(),
         trial: trial.trial,
         seed: trial.seed,
         success,
