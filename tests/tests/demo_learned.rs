@@ -63,7 +63,9 @@ fn assert_grasped_from_the_camera(run: &bdg_tests::BdgRun) {
     assert!(line.contains("(Some(Valid))"), "{line}");
     let goal = stdout
         .lines()
-        .find(|line| line.contains("goal from bdg-inference: grasp set"))
+        .find(|line| {
+            line.contains("goal from bdg-inference at state ") && line.contains(": grasp set")
+        })
         .unwrap_or_else(|| panic!("no grasp set from bdg-inference:\n{stdout}"));
     assert!(!goal.contains(" 0 flagged valid"), "{goal}");
     assert!(

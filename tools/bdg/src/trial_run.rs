@@ -341,7 +341,13 @@ pub fn watch(
                             }
                             judge.start(&truth);
                             goal_sent = true;
-                            say(&format!("goal from bdg-inference: {}", describe_set(&set)));
+                            // The state seq it is first seen at: how many periods the
+                            // synthesis took of the simulator's pace.
+                            say(&format!(
+                                "goal from bdg-inference at state {}: {}",
+                                truth.header.seq,
+                                describe_set(&set)
+                            ));
                         }
                     }
                 }
