@@ -5,7 +5,8 @@
 //! object too small to segment: perception). A second run of the same command resumes (runs
 //! nothing) and gives the same table; the folder run with fewer variants keeps the others
 //! aside and takes them back; shards merged give the table of the whole; a second
-//! evaluation with the same seed gives the same table.
+//! evaluation with the same seed gives the same table and judges every trial the same, to the
+//! bit (on a loaded machine too: the world waits for the goal).
 //!
 //! Whether the full system succeeds is not asserted: that is the model's quality, measured by
 //! the full run in the README, not a property of the harness.
@@ -144,6 +145,33 @@ fn quick_evaluation_tables_causes_resume_merge_and_determinism() {
         std::fs::read_to_string(second.join("table.md")).unwrap(),
         table,
         "two runs with the same seed gave different tables"
+    );
+    // … and the same trials, to the bit: the world waits for the goal and the judge starts at
+    // the goal's frame, so neither depends on how fast this machine ran the processes.
+    let judged = |record: &serde_json::Value| -> Vec<String> {
+        [
+            "index",
+            "success",
+            "cause",
+            "max_lift_m",
+            "hold_s",
+            "elapsed_s",
+            "max_drift_m",
+            "max_rotation_deg",
+        ]
+        .iter()
+        .map(|key| format!("{key}={}", record[*key]))
+        .collect()
+    };
+    let by_index = |dir: &Path| {
+        let mut all: Vec<Vec<String>> = records(dir).iter().map(judged).collect();
+        all.sort();
+        all
+    };
+    assert_eq!(
+        by_index(&second),
+        by_index(&first),
+        "two runs judged a trial differently"
     );
 }
 

@@ -64,6 +64,9 @@ pub struct StackOptions {
     pub perception: bool,
     /// Extra lines for bdg-rt's `[executor]` table (TOML).
     pub executor_toml: String,
+    /// Lock-step: the simulator waits at its camera frames for the first goal
+    /// (`bdg-sim --wait-for-goal`, as `bdg demo` and `bdg eval` run it; needs `perception`).
+    pub wait_for_goal: bool,
 }
 
 /// One child process and how to start it again.
@@ -223,6 +226,9 @@ impl Stack {
         if options.lock_step {
             sim_args.push("--lock-step".to_string());
             rt_args.push("--lock-step".to_string());
+        }
+        if options.wait_for_goal {
+            sim_args.push("--wait-for-goal".to_string());
         }
         if !options.perception {
             sim_args.push("--no-camera".to_string());

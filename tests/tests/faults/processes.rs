@@ -126,6 +126,63 @@ fn killing_perception_mid_grasp_leaves_the_50_hz_loop_alone_and_it_reattaches() 
 }
 
 #[test]
+fn in_lock_step_the_world_waits_at_its_frame_for_a_slow_goal_and_the_executor_takes_it_next() {
+    let _guard = one_at_a_time();
+    let wall = Instant::now();
+    let options = StackOptions {
+        lock_step: true,
+        perception: true,
+        wait_for_goal: true,
+        ..StackOptions::default()
+    };
+    let mut stack = Stack::start("goal-wait", options);
+    let first_seq = stack.truth().header.seq;
+    // A synthesis that takes 1.5 s of wall time: lock-step would otherwise run some hundred
+    // periods meanwhile, and the goal's period would be this machine's speed.
+    stack.sleep(Duration::from_millis(1500));
+    let waited_seq = stack.truth().header.seq;
+    let cycle_before_goal = stack.status().cycle;
+    let grasp = stack.run_grasp(40.0, 0.5);
+    let taken_at = stack
+        .commands()
+        .iter()
+        .find(|c| c.executor_state != ExecutorState::Idle as u32)
+        .map(|c| c.state_seq);
+
+    reliability::write_rows(
+        "in_lock_step_the_world_waits_at_its_frame_for_a_slow_goal_and_the_executor_takes_it_next",
+        &[Row::new(
+            "lock-step with bdg-sim --wait-for-goal (as bdg demo and bdg eval run it): the goal \
+             comes 1.5 s of wall time after the first frame",
+            "the world does not step while no goal has gone out; the executor takes the goal at \
+             the next state, so a trial's periods do not depend on the machine's speed",
+            format!(
+                "state {first_seq} at the start and {waited_seq} after 1.5 s (executor at cycle \
+                 {cycle_before_goal}); goal taken at state {}; grasp {} lifting {:.3} m ({:.1} s \
+                 wall)",
+                taken_at.map_or("-".to_string(), |s| s.to_string()),
+                grasp.state.name(),
+                grasp.max_lift_m,
+                wall.elapsed().as_secs_f64()
+            ),
+            "in_lock_step_the_world_waits_at_its_frame_for_a_slow_goal_and_the_executor_takes_it_next",
+        )],
+    );
+
+    assert_eq!(
+        waited_seq, first_seq,
+        "the world stepped on while no goal had gone out"
+    );
+    assert_eq!(
+        taken_at,
+        Some(first_seq + 1),
+        "the goal was taken at another state"
+    );
+    assert_eq!(grasp.state, ExecutorState::Done, "{grasp:?}");
+    assert!(grasp.max_lift_m >= 0.05, "{grasp:?}");
+}
+
+#[test]
 fn killing_the_simulator_faults_the_executor_which_survives_and_reattaches_a_new_one() {
     let _guard = one_at_a_time();
     let wall = Instant::now();

@@ -126,7 +126,9 @@ pub fn processes(
         rt_args.extend(["--urdf".to_string(), urdf.display().to_string()]);
     }
     if options.lock_step {
-        sim_args.push("--lock-step".to_string());
+        // Every lock-step launch is a trial that sends a goal (scripted or learned): the world
+        // waits for it, so a trial is the same on a loaded machine.
+        sim_args.extend(["--lock-step".to_string(), "--wait-for-goal".to_string()]);
         rt_args.push("--lock-step".to_string());
     }
     let mut all = vec![("bdg-sim", sim_args), ("bdg-rt", rt_args)];

@@ -3,6 +3,7 @@
 //! palms of its instant, and the end classified by what the processes themselves reported
 //! ([`Cause`]). `bdg demo` prints the lines; `bdg eval` keeps them in the trial's log.
 
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -192,6 +193,37 @@ fn oracle_cloud_message(points: &[[f32; 3]], seq: u64) -> Box<ObjectCloud> {
     cloud
 }
 
+/// Ground-truth samples kept to start the judge at a goal's own frame (lock-step answers it
+/// within a state or two; the wall clock within a second).
+const RECENT_TRUTHS: usize = 128;
+
+/// Start `judge` at the truth of state `frame_state` (the frame the goal was computed from)
+/// when it is still among `recent`, and judge the samples after it; else at `latest`. The
+/// start is then the same state in every run, however late this loop saw the goal. Returns
+/// the state it started at.
+fn start_judge(
+    judge: &mut Judge,
+    palms: &PalmHistory,
+    recent: &VecDeque<ObjectTruth>,
+    frame_state: Option<u64>,
+    latest: &ObjectTruth,
+) -> u64 {
+    let at = frame_state.and_then(|seq| recent.iter().position(|t| t.header.seq == seq));
+    match at {
+        Some(index) => {
+            judge.start(&recent[index]);
+            for sample in recent.iter().skip(index + 1) {
+                judge.observe(sample, palms.at(sample.header.seq));
+            }
+            recent[index].header.seq
+        }
+        None => {
+            judge.start(latest);
+            latest.header.seq
+        }
+    }
+}
+
 /// Watch the running stack until the trial has a result.
 pub fn watch(
     supervisor: &mut Supervisor,
@@ -214,6 +246,9 @@ pub fn watch(
     let mut valid_cloud_seen = false;
     let mut oracle_seq = 0u64;
     let mut oracle_published_at: Option<Instant> = None;
+    let mut recent_truths: VecDeque<ObjectTruth> = VecDeque::with_capacity(RECENT_TRUTHS);
+    // (cloud seq, state seq of its frame) of the newest clouds perception published.
+    let mut cloud_frames: VecDeque<(u64, u64)> = VecDeque::with_capacity(8);
     let end = |outcome, judge: &Judge, summary: String| TrialEnd {
         outcome,
         verdict: judge.verdict(),
@@ -253,6 +288,13 @@ pub fn watch(
         if let Some(cloud) = ports.cloud.latest()? {
             let cloud_status = CloudStatus::from_u32(cloud.status);
             valid_cloud_seen |= cloud_status == Some(CloudStatus::Valid);
+            // The launcher's own (oracle) clouds have no frame.
+            if cloud.header.source != source::LAUNCHER {
+                if cloud_frames.len() == cloud_frames.capacity() {
+                    cloud_frames.pop_front();
+                }
+                cloud_frames.push_back((cloud.header.seq, cloud.frame_seq));
+            }
             if !cloud_reported {
                 say(&format!(
                     "perception sees the object: {} points from {} mask pixels of frame {} ({cloud_status:?})",
@@ -266,6 +308,10 @@ pub fn watch(
         let received = ports.truth.for_each_new(|sample| {
             judge.observe(sample, palms.at(sample.header.seq));
             truth = *sample;
+            if recent_truths.len() == RECENT_TRUTHS {
+                recent_truths.pop_front();
+            }
+            recent_truths.push_back(*sample);
         })?;
         if received > 0 && first_sim_time_s.is_none() {
             first_sim_time_s = Some(truth.sim_time_s);
@@ -339,12 +385,22 @@ pub fn watch(
                                 let outcome = Outcome::Failure(cause_of_flagged_set(reason));
                                 return Ok(end(outcome, &judge, summary));
                             }
-                            judge.start(&truth);
+                            let frame_state = cloud_frames
+                                .iter()
+                                .find(|(cloud, _)| *cloud == set.cloud_seq)
+                                .map(|(_, frame)| *frame);
+                            let started_at = start_judge(
+                                &mut judge,
+                                &palms,
+                                &recent_truths,
+                                frame_state,
+                                &truth,
+                            );
                             goal_sent = true;
-                            // The state seq it is first seen at: how many periods the
-                            // synthesis took of the simulator's pace.
+                            // Seen at: how many periods the synthesis took of the simulator's
+                            // pace (in lock-step the world waits for it: one or two).
                             say(&format!(
-                                "goal from bdg-inference at state {}: {}",
+                                "goal from bdg-inference at state {} (judged from state {started_at}): {}",
                                 truth.header.seq,
                                 describe_set(&set)
                             ));

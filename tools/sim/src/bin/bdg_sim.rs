@@ -58,6 +58,17 @@ struct Args {
     /// the last targets (the hardware keeps going too), ms.
     #[arg(long, value_name = "MS", default_value_t = 2000)]
     lock_step_timeout_ms: u64,
+    /// In lock-step, until the first grasp set goes out, wait after each camera frame for one
+    /// before stepping on: perception and synthesis then take no simulated time, and the period
+    /// the goal reaches the executor does not depend on how fast this machine ran them (a run
+    /// is the same run on a loaded machine). For trials that send a goal (`bdg demo`, `bdg
+    /// eval`).
+    #[arg(long, requires = "lock_step")]
+    wait_for_goal: bool,
+    /// With --wait-for-goal: give up waiting after this long without a grasp set, and never wait
+    /// again in this run (a warning says the run's timing is the machine's from then on), ms.
+    #[arg(long, value_name = "MS", default_value_t = 10_000)]
+    goal_wait_timeout_ms: u64,
     /// Pin the process to this CPU core (a warning, not an error, if that fails).
     #[arg(long, value_name = "N")]
     core: Option<usize>,
@@ -135,6 +146,10 @@ struct Stats {
     commands_rejected: u64,
     lock_step_timeouts: u64,
     answers_without_command: u64,
+    /// `--wait-for-goal`: how long the world waited for the first grasp set.
+    goal_wait: Option<Duration>,
+    /// `--wait-for-goal`: none came in time.
+    goal_wait_timed_out: bool,
     missed_deadlines: u64,
     /// Latest wake-up past its deadline on the wall clock, and the period it began.
     wake_worst_ns: i64,
@@ -213,6 +228,15 @@ fn wait_for_executor(ports: &Ports, stop: &AtomicBool) -> Result<bool> {
     Ok(false)
 }
 
+/// What one lock-step period published.
+#[derive(Clone, Copy, Debug)]
+struct Published {
+    /// A robot-state stream went out and the executor was woken.
+    notified: bool,
+    /// A camera frame went out with it.
+    frame: bool,
+}
+
 /// Lock-step: the frame due at this state (if any) is rendered before the state goes out, so
 /// whoever reads state `seq` finds its frame already published, and no frame is ever skipped.
 fn publish_lock_step(
@@ -221,14 +245,48 @@ fn publish_lock_step(
     world: &SimWorld,
     seq: u64,
     faults: &mut FaultInjector,
-) -> Result<bool> {
+) -> Result<Published> {
     let header = Header::now(seq, source::SIMULATOR);
+    let mut frame = false;
     if let Some(camera) = camera.as_mut() {
         if camera.on_state(world, seq, header.stamp_ns)? == FrameOffer::HandedOver {
             camera.wait_rendered()?;
+            frame = true;
         }
     }
-    ports.publish(world, header, faults)
+    let notified = ports.publish(world, header, faults)?;
+    Ok(Published { notified, frame })
+}
+
+/// `--wait-for-goal`: after a frame and the executor's answer to its state, wait for the first
+/// grasp set (at most `timeout`) before the world steps on. Returns whether to keep waiting at
+/// later frames: no once a set went out, or once one did not come in time (warned: from then
+/// on the run's timing is this machine's).
+fn wait_for_goal(
+    ports: &Ports,
+    seq: u64,
+    timeout: Duration,
+    stop: &AtomicBool,
+    stats: &mut Stats,
+) -> Result<bool> {
+    let started = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        if ports.goal_published()? {
+            stats.goal_wait = Some(started.elapsed());
+            return Ok(false);
+        }
+        if started.elapsed() >= timeout {
+            tracing::warn!(
+                "no grasp set within {timeout:?} of the frame of state {seq}: stepping on \
+                 without waiting for one (the goal's period now depends on this machine's speed)"
+            );
+            stats.goal_wait_timed_out = true;
+            return Ok(false);
+        }
+        // Lock-step runs SCHED_OTHER: a short sleep, never a spin.
+        bdg_model::timing::sleep_for(Duration::from_millis(1));
+    }
+    Ok(false)
 }
 
 /// On the wall clock: the state goes out first, then the frame due at it (if any) is handed to
@@ -264,12 +322,15 @@ fn run_lock_step(
         return Ok(());
     }
     let timeout = Duration::from_millis(args.lock_step_timeout_ms.max(1));
+    let goal_timeout = Duration::from_millis(args.goal_wait_timeout_ms.max(1));
+    let mut awaiting_goal = args.wait_for_goal;
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
     ports.connect()?;
     listener.try_drain()?;
-    let mut notified = publish_lock_step(ports, camera, world, seq, faults)?;
+    let mut published = publish_lock_step(ports, camera, world, seq, faults)?;
     loop {
+        let notified = published.notified;
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
             return Ok(());
         }
@@ -306,13 +367,16 @@ fn run_lock_step(
                 }
             }
         }
+        if awaiting_goal && published.frame {
+            awaiting_goal = wait_for_goal(ports, seq, goal_timeout, stop, stats)?;
+        }
         ports.take_faults(faults, seq + 1)?;
         faults.begin_period(world);
         step(world, stats)?;
         seq += 1;
         // Wake-ups that arrive late belong to an old state.
         listener.try_drain()?;
-        notified = publish_lock_step(ports, camera, world, seq, faults)?;
+        published = publish_lock_step(ports, camera, world, seq, faults)?;
         faults.end_period();
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
@@ -430,7 +494,7 @@ fn main() -> Result<()> {
             Some(servers)
         }
     };
-    let ports = Ports::open(names, args.lock_step, hand_servers)?;
+    let ports = Ports::open(names, args.lock_step, args.wait_for_goal, hand_servers)?;
     // Before the loop's scheduling is set, which the render thread must not inherit.
     let mut camera = if args.no_camera {
         None
@@ -456,7 +520,18 @@ fn main() -> Result<()> {
          camera {}, services under '{}', {}",
         world.scene().name,
         if args.lock_step {
-            format!("lock-step (timeout {} ms)", args.lock_step_timeout_ms)
+            format!(
+                "lock-step (timeout {} ms{})",
+                args.lock_step_timeout_ms,
+                if args.wait_for_goal {
+                    format!(
+                        ", waiting up to {} ms for the first goal",
+                        args.goal_wait_timeout_ms
+                    )
+                } else {
+                    String::new()
+                }
+            )
         } else {
             "real time".to_owned()
         },
@@ -524,6 +599,22 @@ fn main() -> Result<()> {
         faults.injected(),
         faults.rejected(),
     );
+    if args.wait_for_goal {
+        match (stats.goal_wait, stats.goal_wait_timed_out) {
+            (Some(waited), _) => eprintln!(
+                "bdg-sim: the world waited {:.0} ms of wall time at the first frame for the goal",
+                waited.as_secs_f64() * 1e3
+            ),
+            (None, true) => eprintln!(
+                "bdg-sim: warning: no goal came within {} ms of the first frame: this run's \
+                 timing is the machine's",
+                args.goal_wait_timeout_ms
+            ),
+            (None, false) => {
+                eprintln!("bdg-sim: the run ended before a goal came")
+            }
+        }
+    }
     if let Some(servers) = &ports.hand_servers {
         let [left, right] = servers.angle_set_writes();
         eprintln!(

@@ -1,6 +1,6 @@
 //! The simulator's shared-memory ports: what it publishes (JointState, HandSense unless the
-//! hands go over Modbus, ObjectTruth), what it reads (JointCommand, SimFault) and the
-//! lock-step events.
+//! hands go over Modbus, ObjectTruth), what it reads (JointCommand, SimFault, and with
+//! `--wait-for-goal` whether a GraspSet went out) and the lock-step events.
 
 use anyhow::{bail, Result};
 use iceoryx2::prelude::*;
@@ -11,8 +11,8 @@ use shm_schema::ports::{
     open_node_with, EventQos, Ipc, Listener, Notifier, Publisher, SignalHandlingMode, Subscriber,
 };
 use shm_schema::{
-    sim_fault_target, HandSense, Header, JointCommand, JointState, ObjectTruth, ServiceNames,
-    SimFault, Zeroable,
+    sim_fault_target, GraspSet, HandSense, Header, JointCommand, JointState, ObjectTruth,
+    ServiceNames, SimFault, Zeroable,
 };
 
 /// The simulator's ports.
@@ -29,12 +29,15 @@ pub(crate) struct Ports {
     pub(crate) faults: Subscriber<SimFault>,
     pub(crate) state_ready: Notifier,
     pub(crate) command_ready: Option<Listener>,
+    /// `--wait-for-goal`: the goals going to the executor, only to see that one went out.
+    pub(crate) grasp_sets: Option<Subscriber<GraspSet>>,
 }
 
 impl Ports {
     pub(crate) fn open(
         names: ServiceNames,
         lock_step: bool,
+        wait_for_goal: bool,
         hand_servers: Option<HandServers>,
     ) -> Result<Self> {
         let node = open_node_with("bdg-sim", SignalHandlingMode::Disabled)?;
@@ -55,6 +58,11 @@ impl Ports {
                     &names.command_event(),
                     &EventQos::LOCK_STEP,
                 )?)
+            } else {
+                None
+            },
+            grasp_sets: if wait_for_goal {
+                Some(Subscriber::for_topic(&node, &names)?)
             } else {
                 None
             },
@@ -151,7 +159,18 @@ impl Ports {
         self.command.update_connections()?;
         self.faults.update_connections()?;
         self.state_ready.update_connections()?;
+        if let Some(grasp_sets) = &self.grasp_sets {
+            grasp_sets.update_connections()?;
+        }
         Ok(())
+    }
+
+    /// Whether a grasp set went out since the last call (false without `--wait-for-goal`).
+    pub(crate) fn goal_published(&self) -> Result<bool> {
+        match &self.grasp_sets {
+            Some(grasp_sets) => Ok(grasp_sets.for_each_new(|_| {})? > 0),
+            None => Ok(false),
+        }
     }
 
     /// Number of processes listening for our state events: a lock-step executor.
