@@ -133,23 +133,11 @@ mod tests {
 
     fn record_of(trial: &PlannedTrial) -> TrialRecord {
         TrialRecord {
-            index: trial.index,
-            variant: trial.variant.name.to_string(),
-            object: trial.object.name.clone(),
-            placement_index: trial.placement_index,
-            placement_xy_yaw: trial.placement_xy_yaw(),
-            trial: trial.trial,
-            seed: trial.seed,
             success: true,
-            cause: None,
             summary: format!("trial {}", trial.index),
             max_lift_m: 0.1,
             hold_s: 2.0,
-            elapsed_s: 8.0,
-            max_drift_m: 0.0,
-            max_rotation_deg: 0.0,
-            wall_s: 10.0,
-            recording: None,
+            ..TrialRecord::of(trial)
         }
     }
 

@@ -158,6 +158,30 @@ pub struct TrialRecord {
 }
 
 impl TrialRecord {
+    /// What `trial` is, nothing yet of how it ended (not a success, no cause, nothing
+    /// measured): the base every record of it is made from.
+    pub fn of(trial: &PlannedTrial) -> TrialRecord {
+        TrialRecord {
+            index: trial.index,
+            variant: trial.variant.name.to_string(),
+            object: trial.object.name.clone(),
+            placement_index: trial.placement_index,
+            placement_xy_yaw: trial.placement_xy_yaw(),
+            trial: trial.trial,
+            seed: trial.seed,
+            success: false,
+            cause: None,
+            summary: String::new(),
+            max_lift_m: 0.0,
+            hold_s: 0.0,
+            elapsed_s: 0.0,
+            max_drift_m: 0.0,
+            max_rotation_deg: 0.0,
+            wall_s: 0.0,
+            recording: None,
+        }
+    }
+
     /// Whether this record is the result of `planned`: the same variant, object, placement,
     /// trial and seed, wherever the trial stood in the plan of the run that made it (a plan
     /// with more trials per placement or more variants holds the same trials at other

@@ -182,13 +182,6 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
     };
     drop(run_dir);
     Ok(TrialRecord {
-        index: trial.index,
-        variant: trial.variant.name.to_string(),
-        object: trial.object.name.clone(),
-        placement_index: trial.placement_index,
-        placement_xy_yaw: trial.placement_xy_yaw(),
-        trial: trial.trial,
-        seed: trial.seed,
         success,
         cause,
         summary: end.summary,
@@ -199,5 +192,6 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
         max_rotation_deg: end.verdict.max_rotation_deg,
         wall_s: started.elapsed().as_secs_f64(),
         recording,
+        ..TrialRecord::of(trial)
     })
 }
