@@ -5,8 +5,9 @@
 //! object too small to segment: perception). A second run of the same command resumes (runs
 //! nothing) and gives the same table; the folder run with fewer variants keeps the others
 //! aside and takes them back; shards merged give the table of the whole; a second
-//! evaluation with the same seed gives the same table and judges every trial the same, to the
-//! bit (on a loaded machine too: the world waits for the goal).
+//! evaluation with the same seed gives the same table and the same outcome for every trial, a
+//! success at the same simulated instant (on a loaded machine too: the world waits for the
+//! goal).
 //!
 //! Whether the full system succeeds is not asserted: that is the model's quality, measured by
 //! the full run in the README, not a property of the harness.
@@ -146,22 +147,20 @@ fn quick_evaluation_tables_causes_resume_merge_and_determinism() {
         table,
         "two runs with the same seed gave different tables"
     );
-    // … and the same trials, to the bit: the world waits for the goal and the judge starts at
-    // the goal's frame, so neither depends on how fast this machine ran the processes.
+    // … and the same trials: the world waits for the goal and the judge starts at the goal's
+    // frame, so neither the outcome nor a success's time from the goal (a sample's simulated
+    // time, to the bit) depends on how fast this machine ran the processes. What is measured
+    // after the verdict (the hold's length, drift, a failure's end) depends on which poll of
+    // the launcher ends the trial, and is not compared.
     let judged = |record: &serde_json::Value| -> Vec<String> {
-        [
-            "index",
-            "success",
-            "cause",
-            "max_lift_m",
-            "hold_s",
-            "elapsed_s",
-            "max_drift_m",
-            "max_rotation_deg",
-        ]
-        .iter()
-        .map(|key| format!("{key}={}", record[*key]))
-        .collect()
+        let mut fields: Vec<String> = ["index", "success", "cause"]
+            .iter()
+            .map(|key| format!("{key}={}", record[*key]))
+            .collect();
+        if record["success"] == true {
+            fields.push(format!("elapsed_s={}", record["elapsed_s"]));
+        }
+        fields
     };
     let by_index = |dir: &Path| {
         let mut all: Vec<Vec<String>> = records(dir).iter().map(judged).collect();
