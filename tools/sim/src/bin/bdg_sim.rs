@@ -58,15 +58,14 @@ struct Args {
     /// the last targets (the hardware keeps going too), ms.
     #[arg(long, value_name = "MS", default_value_t = 2000)]
     lock_step_timeout_ms: u64,
-    /// In lock-step, until the first grasp set goes out, wait after each camera frame for one
-    /// before stepping on: perception and synthesis then take no simulated time, and the period
-    /// the goal reaches the executor does not depend on how fast this machine ran them (a run
-    /// is the same run on a loaded machine). For trials that send a goal (`bdg demo`, `bdg
-    /// eval`).
+    /// In lock-step, after the first camera frame, wait for the first grasp set before stepping
+    /// on: perception and synthesis then take no simulated time, and the period the goal
+    /// reaches the executor does not depend on how fast this machine ran them (a run is the
+    /// same run on a loaded machine). For trials that send a goal (`bdg demo`, `bdg eval`).
     #[arg(long, requires = "lock_step")]
     wait_for_goal: bool,
-    /// With --wait-for-goal: give up waiting after this long without a grasp set, and never wait
-    /// again in this run (a warning says the run's timing is the machine's from then on), ms.
+    /// With --wait-for-goal: give up waiting after this long without a grasp set (a warning says
+    /// the run's timing is the machine's from then on), ms.
     #[arg(long, value_name = "MS", default_value_t = 10_000)]
     goal_wait_timeout_ms: u64,
     /// Pin the process to this CPU core (a warning, not an error, if that fails).
@@ -258,22 +257,21 @@ fn publish_lock_step(
     Ok(Published { notified, frame })
 }
 
-/// `--wait-for-goal`: after a frame and the executor's answer to its state, wait for the first
-/// grasp set (at most `timeout`) before the world steps on. Returns whether to keep waiting at
-/// later frames: no once a set went out, or once one did not come in time (warned: from then
-/// on the run's timing is this machine's).
+/// `--wait-for-goal`: after the first frame and the executor's answer to its state, wait for
+/// the first grasp set (at most `timeout`, then warned: the run's timing is this machine's)
+/// before the world steps on.
 fn wait_for_goal(
     ports: &Ports,
     seq: u64,
     timeout: Duration,
     stop: &AtomicBool,
     stats: &mut Stats,
-) -> Result<bool> {
+) -> Result<()> {
     let started = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         if ports.goal_published()? {
             stats.goal_wait = Some(started.elapsed());
-            return Ok(false);
+            return Ok(());
         }
         if started.elapsed() >= timeout {
             tracing::warn!(
@@ -281,12 +279,12 @@ fn wait_for_goal(
                  without waiting for one (the goal's period now depends on this machine's speed)"
             );
             stats.goal_wait_timed_out = true;
-            return Ok(false);
+            return Ok(());
         }
         // Lock-step runs SCHED_OTHER: a short sleep, never a spin.
         bdg_model::timing::sleep_for(Duration::from_millis(1));
     }
-    Ok(false)
+    Ok(())
 }
 
 /// On the wall clock: the state goes out first, then the frame due at it (if any) is handed to
@@ -323,6 +321,7 @@ fn run_lock_step(
     }
     let timeout = Duration::from_millis(args.lock_step_timeout_ms.max(1));
     let goal_timeout = Duration::from_millis(args.goal_wait_timeout_ms.max(1));
+    // Only at the first frame: once waited for, the goal has gone out (or never will).
     let mut awaiting_goal = args.wait_for_goal;
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
@@ -368,7 +367,8 @@ fn run_lock_step(
             }
         }
         if awaiting_goal && published.frame {
-            awaiting_goal = wait_for_goal(ports, seq, goal_timeout, stop, stats)?;
+            wait_for_goal(ports, seq, goal_timeout, stop, stats)?;
+            awaiting_goal = false;
         }
         ports.take_faults(faults, seq + 1)?;
         faults.begin_period(world);
