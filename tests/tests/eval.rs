@@ -147,20 +147,25 @@ fn quick_evaluation_tables_causes_resume_merge_and_determinism() {
         table,
         "two runs with the same seed gave different tables"
     );
-    // … and the same trials: the world waits for the goal and the judge starts at the goal's
-    // frame, so neither the outcome nor a success's time from the goal (a sample's simulated
-    // time, to the bit) depends on how fast this machine ran the processes. What is measured
-    // after the verdict (the hold's length, drift, a failure's end) depends on which poll of
-    // the launcher ends the trial, and is not compared.
+    // … and the same trials: the world waits for the goal, the judge starts at the goal's
+    // frame and stops at the sample that decides a success, so neither the outcome nor a
+    // success's figures (its time from the goal, lift, hold, drift and turn, to the bit)
+    // depend on how fast this machine ran the processes. A failure's figures are those of the
+    // poll that saw the executor end, and are not compared.
     let judged = |record: &serde_json::Value| -> Vec<String> {
-        let mut fields: Vec<String> = ["index", "success", "cause"]
-            .iter()
-            .map(|key| format!("{key}={}", record[*key]))
-            .collect();
+        let mut keys = vec!["index", "success", "cause"];
         if record["success"] == true {
-            fields.push(format!("elapsed_s={}", record["elapsed_s"]));
+            keys.extend([
+                "elapsed_s",
+                "max_lift_m",
+                "hold_s",
+                "max_drift_m",
+                "max_rotation_deg",
+            ]);
         }
-        fields
+        keys.iter()
+            .map(|key| format!("{key}={}", record[*key]))
+            .collect()
     };
     let by_index = |dir: &Path| {
         let mut all: Vec<Vec<String>> = records(dir).iter().map(judged).collect();

@@ -15,11 +15,17 @@
 //!   lower half is never seen; else the cloud's lowest points);
 //! - the executor's pregrasp q2 — the goal's palm backed off along its normal — solvable by
 //!   IK exactly as the executor solves it ([`IkParams::pregrasp`]);
-//! - the arm joints' margin to their limits.
+//! - the arm joints' margin to their limits;
+//! - the squeeze as the executor makes it: with the fingers open (it closes them only once
+//!   the palms are blocked), toward the palms' midpoint, to the first part of the hand that
+//!   meets the object's solid fitted to the cloud.
 //!
 //! A candidate that fails a threshold is rejected with a reason stating the value and the
 //! limit in their units; a non-finite sample is always rejected, and ranks last. The rest are
-//! ordered by a score that rewards opposition, facing, contact and margins. Ranking 16
+//! ordered by a score that rewards opposition, facing, contact and margins. Contact is scored
+//! by the distance to the nearest point seen. The distance to the fitted solid is reported
+//! beside it (a palm on a face the camera does not see is far from every point seen but on
+//! the solid) and not scored: scoring it lost 11 of 105 held-out trials (README). Ranking 16
 //! candidates costs a few milliseconds (two IK solves of at most 150 iterations each per
 //! candidate, a brute-force nearest point over the cloud, one FK of the hands).
 
@@ -28,7 +34,7 @@ mod contact;
 mod hands;
 
 use bdg_model::grasp::ObjectGeometry;
-use bdg_model::{arm_q, IkError, IkParams, RobotModel};
+use bdg_model::{arm_q, with_fingers_open, IkError, IkParams, RobotModel};
 use nalgebra::Vector3;
 use shm_schema::{validate_goal, Side, DOF, JOINT_LIMITS};
 
@@ -59,6 +65,9 @@ pub struct RankTerms {
     /// How far that nearest point lies in front of each palm, along its normal, m (negative:
     /// behind it, the palm inside the object).
     pub surface_ahead_m: [f64; 2],
+    /// Each palm's distance to the object's solid seen in the cloud (its hidden faces
+    /// included), m; NaN when no solid was fitted.
+    pub solid_distance_m: [f64; 2],
     /// Each palm origin's height above the table, m.
     pub palm_clearance_m: [f64; 2],
     /// The lowest corner of each hand's collision boxes above the table, m.
@@ -80,6 +89,11 @@ pub struct RankTerms {
     /// before its first part — palm, finger, thumb — meets the object's solid seen in the
     /// cloud, m (infinite: it never does; NaN: no solid was fitted to the cloud).
     pub squeeze_contact_m: [f64; 2],
+    /// How far each palm still is from the object's solid when that first part meets it, m:
+    /// 0 when the palm itself meets it; large when a thumb or a fingertip stops the squeeze
+    /// short of the face and carries the load alone (infinite: the palm's line misses the
+    /// solid; NaN: no solid).
+    pub palm_standoff_m: [f64; 2],
     /// Smallest distance of any arm joint to its limits, rad.
     pub joint_margin_rad: f64,
     /// Values the sampler clipped to the joint limits.
@@ -224,9 +238,11 @@ impl<'a> Ranker<'a> {
             facing_cos: [0.0; 2],
             surface_distance_m: [0.0; 2],
             surface_ahead_m: [0.0; 2],
+            solid_distance_m: [f64::NAN; 2],
             palm_clearance_m: [0.0; 2],
             hand_clearance_m: [0.0; 2],
             squeeze_contact_m: [f64::NAN; 2],
+            palm_standoff_m: [f64::NAN; 2],
             lift_tracked: [false; 2],
             lift_untracked_at_m: [(0.0, 0.0); 2],
             pregrasp_solved: [false; 2],
@@ -256,6 +272,9 @@ impl<'a> Ranker<'a> {
             terms.surface_distance_m[s] = (nearest - position).norm();
             terms.surface_ahead_m[s] = (nearest - position).dot(&normal);
             terms.palm_clearance_m[s] = position.z - cloud.table_z_m;
+            if let Some(geometry) = &cloud.geometry {
+                terms.solid_distance_m[s] = contact::distance_bound_m(geometry, &position).abs();
+            }
             let pregrasp = arm.pregrasp_pose(&q_arm, self.config.pregrasp_backoff_m);
             match arm.ik(&pregrasp, &q_arm, &params) {
                 Ok(solution) => {
@@ -276,18 +295,29 @@ impl<'a> Ranker<'a> {
             }
         }
         terms.palms_opposed_cos = -normals[0].dot(&normals[1]);
+        // The hands at the goal's preshape (the table clearance: where the fingers close to;
+        // an open finger that grazes the table bends), and open as the executor carries them
+        // through the squeeze (what meets the object first).
         let poses = self.model.all_link_poses(&RobotModel::joint_map_26(q));
+        let open_poses = self
+            .model
+            .all_link_poses(&RobotModel::joint_map_26(&with_fingers_open(q)));
         let midpoint = 0.5 * (palms[0] + palms[1]);
         for side in Side::BOTH {
             let s = side.index();
-            let corners: Vec<Vector3<f64>> = self.hands[s]
-                .iter()
-                .filter_map(|c| {
-                    poses
-                        .get(&c.link)
-                        .map(|pose| (pose * c.corner_in_link).coords)
-                })
-                .collect();
+            let corners_at =
+                |poses: &std::collections::HashMap<String, nalgebra::Isometry3<f64>>| {
+                    self.hands[s]
+                        .iter()
+                        .filter_map(|c| {
+                            poses
+                                .get(&c.link)
+                                .map(|pose| (pose * c.corner_in_link).coords)
+                        })
+                        .collect::<Vec<Vector3<f64>>>()
+                };
+            let corners = corners_at(&poses);
+            let open_corners = corners_at(&open_poses);
             let lowest = corners
                 .iter()
                 .map(|corner| corner.z)
@@ -302,12 +332,14 @@ impl<'a> Ranker<'a> {
                 let travel = |from: &Vector3<f64>| {
                     contact::travel_to_surface_m(geometry, from, &direction, SQUEEZE_TRACE_M)
                 };
-                let palm = travel(&palms[s]);
-                let first = corners
-                    .iter()
-                    .filter_map(&travel)
-                    .fold(palm.unwrap_or(f64::INFINITY), f64::min);
+                let palm = travel(&palms[s]).unwrap_or(f64::INFINITY);
+                let first = open_corners.iter().filter_map(&travel).fold(palm, f64::min);
                 terms.squeeze_contact_m[s] = first;
+                terms.palm_standoff_m[s] = if first.is_finite() {
+                    palm - first
+                } else {
+                    f64::INFINITY
+                };
             }
             // A hand that meets nothing (or nothing known) squeezes the executor's whole travel.
             let contact_m = terms.squeeze_contact_m[s];

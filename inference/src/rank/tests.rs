@@ -460,3 +460,88 @@ fn a_goal_whose_squeeze_meets_nothing_is_rejected() {
     let contact = ranked[0].terms.expect("measured").squeeze_contact_m;
     assert!(contact.iter().all(|m| *m < 0.05), "{contact:?}");
 }
+
+#[test]
+fn the_squeeze_is_traced_with_the_hands_open_as_the_executor_squeezes() {
+    // The executor opens the fingers for the approach and closes them only once the palms are
+    // blocked: a goal whose preshape curls the fingers meets the object where the open hand
+    // does, not where its curled fingertips would already be inside the face.
+    let model = model();
+    // Palms 5 cm off the faces, so that the open hand has a way to go.
+    let rules = GraspRules {
+        clearance_m: 0.05,
+        ..GraspRules::default()
+    };
+    let good = analytic_grasp(&model, &box_geometry(0.0), &rules)
+        .expect("palms 5 cm off the faces are reachable")
+        .joints_rad;
+    let mut curled = good;
+    for side in Side::BOTH {
+        let hand = side.hand();
+        for j in hand.start..hand.end - 1 {
+            curled[j] = 0.8 * JOINT_LIMITS[j].upper_rad;
+        }
+    }
+    let ranked = rank(
+        &model,
+        &box_cloud(),
+        &[sample(good), sample(curled)],
+        &RankConfig::default(),
+    )
+    .expect("config");
+    let terms_of = |index: usize| {
+        ranked
+            .iter()
+            .find(|c| c.sample == index)
+            .and_then(|c| c.terms)
+            .expect("measured")
+    };
+    let (open, closed) = (terms_of(0), terms_of(1));
+    assert_eq!(open.squeeze_contact_m, closed.squeeze_contact_m);
+    assert_eq!(open.palm_standoff_m, closed.palm_standoff_m);
+    assert!(
+        open.squeeze_contact_m.iter().all(|&m| m > 0.01 && m < 0.06),
+        "{open:?}"
+    );
+    assert!(
+        open.palm_standoff_m
+            .iter()
+            .all(|&m| m.is_finite() && m >= 0.0),
+        "{open:?}"
+    );
+}
+
+#[test]
+fn a_palm_on_a_face_the_camera_does_not_see_is_near_the_solid_not_the_points_seen() {
+    // Palms 11 cm under the top of the box, on its side faces; a cloud that shows the top and
+    // the front and back faces only, as a camera in front of it sees it: every point seen is
+    // far from the palms, but the solid fitted to them has the faces the palms are on.
+    let model = model();
+    let low = analytic_grasp(&model, &box_geometry(0.10), &GraspRules::default())
+        .expect("the lower box is graspable")
+        .joints_rad;
+    let seen: Vec<[f32; 3]> = box_cloud()
+        .into_iter()
+        .filter(|p| p[2] > 0.249 || p[1].abs() < 0.199)
+        .collect();
+    let config = RankConfig::default();
+    let full = rank(&model, &box_cloud(), &[sample(low)], &config).expect("config");
+    let partial = rank(&model, &seen, &[sample(low)], &config).expect("config");
+    let (full_terms, partial_terms) = (
+        full[0].terms.expect("measured"),
+        partial[0].terms.expect("measured"),
+    );
+    // With every face seen the palms are on points too.
+    assert!(
+        full_terms.surface_distance_m.iter().all(|&d| d < 0.03),
+        "{full_terms:?}"
+    );
+    assert!(
+        partial_terms.surface_distance_m.iter().all(|&d| d > 0.1),
+        "{partial_terms:?}"
+    );
+    assert!(
+        partial_terms.solid_distance_m.iter().all(|&d| d < 0.02),
+        "{partial_terms:?}"
+    );
+}

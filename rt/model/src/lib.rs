@@ -87,6 +87,20 @@ pub fn arm_q(side: Side, q26: &[f64; DOF]) -> [f64; ARM_JOINTS] {
     arm
 }
 
+/// `q26` with both hands' five closing actuators open (0) and each thumb's rotation kept: the
+/// hands as the executor carries them from its approach through the squeeze. It closes the
+/// fingers only once the palms are blocked, so what meets the object in the squeeze is the open
+/// hand, whatever preshape the goal names.
+pub fn with_fingers_open(q26: &[f64; DOF]) -> [f64; DOF] {
+    let mut open = *q26;
+    for side in Side::BOTH {
+        let hand = side.hand();
+        // The thumb rotation is the hand's last actuator.
+        open[hand.start..hand.end - 1].fill(0.0);
+    }
+    open
+}
+
 /// The robot model: the parsed URDF, both arm chains, the 26 joint limits and the whole tree
 /// below the torso.
 #[derive(Clone, Debug)]

@@ -10,7 +10,7 @@ use nalgebra::Isometry3;
 use shm_schema::{JointLimit, Reason, ReasonCode, Side, DOF};
 
 use super::config::ExecutorConfig;
-use bdg_model::{arm_q, ArmChain, IkError, IkParams, ARM_JOINTS};
+use bdg_model::{arm_q, with_fingers_open, ArmChain, IkError, IkParams, ARM_JOINTS};
 
 /// A linear joint-space segment.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -125,14 +125,7 @@ pub fn plan_grasp(
     cycle: u64,
 ) -> Result<GraspPlan, Reason> {
     // During the approach the fingers stay open and the thumbs already turn to the goal.
-    let mut open_hands = *goal_rad;
-    for side in Side::BOTH {
-        // The five closing actuators open; the thumb rotation (last) keeps the goal's value.
-        let hand = side.hand();
-        for value in &mut open_hands[hand.start..hand.end - 1] {
-            *value = 0.0;
-        }
-    }
+    let open_hands = with_fingers_open(goal_rad);
     let mut q2 = open_hands;
     let mut q1 = open_hands;
     if config.stages.approach {

@@ -175,11 +175,16 @@ impl Judge {
 
     /// Take one ground-truth sample with the palms' midpoint at the same instant (torso frame,
     /// m; None when no joint state of that instant is known: then only rotation is checked);
-    /// samples from before the start, out of order or with a non-finite time are ignored.
+    /// samples from before the start, out of order or with a non-finite time are ignored, and
+    /// so is every sample once the trial has succeeded: the verdict's figures are those of the
+    /// sample that decided it, not of whichever sample the watcher read last before it stopped.
     pub fn observe(&mut self, truth: &ObjectTruth, palms_midpoint_m: Option<Vector3<f64>>) {
         let Some(start) = self.start_time_s else {
             return;
         };
+        if self.succeeded_at_s.is_some() {
+            return;
+        }
         let now = truth.sim_time_s;
         if !now.is_finite() || now < self.last_time_s || truth.header.seq <= self.last_seq {
             return;
@@ -328,7 +333,32 @@ mod tests {
         assert!((verdict.max_lift_m - 0.07).abs() < 1e-9);
         assert!((verdict.elapsed_s - 5.0).abs() < 0.03, "{verdict:?}");
         assert_eq!(verdict.missed_samples, 0);
-        assert_eq!(verdict.samples, 400);
+        // Judged up to the sample that decided it: 2 s after the lift at 4 s.
+        assert_eq!(verdict.samples, 250);
+        assert!((verdict.hold_s - 2.0).abs() < 1e-9, "{verdict:?}");
+    }
+
+    #[test]
+    fn a_decided_success_is_not_changed_by_the_samples_watched_after_it() {
+        // Succeeded at 6 s (seq 300); then lifted further, then dropped: whichever sample the
+        // watcher stops at, the verdict is the one of seq 300.
+        let decided = judge_run(50, |seq| Some(if seq < 200 { 0.1 } else { 0.17 }), 300);
+        assert!(decided.success, "{decided:?}");
+        for end in [301, 320, 450] {
+            let later = judge_run(
+                50,
+                |seq| {
+                    Some(match seq {
+                        ..200 => 0.1,
+                        200..=305 => 0.17,
+                        306..=330 => 0.25,
+                        _ => 0.1,
+                    })
+                },
+                end,
+            );
+            assert_eq!(later, decided, "watched to seq {end}");
+        }
     }
 
     #[test]

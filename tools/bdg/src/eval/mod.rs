@@ -120,11 +120,33 @@ pub struct RunArgs {
     pub wall_timeout_s: f64,
 }
 
-fn header(settings: &Settings, criterion: &Criterion) -> String {
+/// Which builds ran `records`: each revision (short) with its count of trials, most first.
+fn builds(records: &[TrialRecord]) -> Vec<(String, usize)> {
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    for record in records {
+        let name = match record.revision.as_str() {
+            "" => "unrecorded".to_string(),
+            revision => revision.chars().take(10).collect(),
+        };
+        match counts.iter_mut().find(|(known, _)| *known == name) {
+            Some((_, count)) => *count += 1,
+            None => counts.push((name, 1)),
+        }
+    }
+    counts.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    counts
+}
+
+fn header(settings: &Settings, criterion: &Criterion, records: &[TrialRecord]) -> String {
+    let built: Vec<String> = builds(records)
+        .iter()
+        .map(|(revision, count)| format!("{revision} ({count})"))
+        .collect();
     format!(
         "bdg eval — seed {}, objects {} ({}), {} placements × {} trials each, model {}; success = \
          lifted ≥ {:.0} cm above rest and held {:.0} s (object within {:.0} cm and {:.0}° of where \
-         it sat in the hands when the hold began) within {:.0} s of the goal, executor Done.",
+         it sat in the hands when the hold began) within {:.0} s of the goal, executor Done. \
+         Trials by build revision: {}.",
         settings.seed,
         settings.objects.join(", "),
         settings.objects_file,
@@ -135,7 +157,8 @@ fn header(settings: &Settings, criterion: &Criterion) -> String {
         criterion.hold_s,
         criterion.max_drift_m * 100.0,
         criterion.max_rotation_deg,
-        criterion.deadline_s
+        criterion.deadline_s,
+        built.join(", ")
     )
 }
 
@@ -347,7 +370,20 @@ fn evaluate(args: &RunArgs) -> Result<ExitCode> {
     let wall_s = started.elapsed().as_secs_f64();
     let criterion = Criterion::default();
     let table = report::table(&records);
-    table.write(&args.out, &header(&settings, &criterion))?;
+    table.write(&args.out, &header(&settings, &criterion, &records))?;
+    let built = builds(&records);
+    if built.len() > 1 {
+        println!(
+            "bdg eval: warning: the table mixes trials of {} builds ({}); this one is {}",
+            built.len(),
+            built
+                .iter()
+                .map(|(revision, count)| format!("{revision}: {count}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            bdg_record::GIT_REVISION
+        );
+    }
     print!("{}\n{}", table.markdown(), table.timing_markdown());
     let per_minute = if wall_s > 0.0 {
         finished as f64 * 60.0 / wall_s
@@ -419,7 +455,10 @@ fn merge(args: &MergeArgs) -> Result<ExitCode> {
     }
     std::fs::write(args.out.join("trials.jsonl"), lines)?;
     let table = report::table(&records);
-    table.write(&args.out, &header(&settings, &Criterion::default()))?;
+    table.write(
+        &args.out,
+        &header(&settings, &Criterion::default(), &records),
+    )?;
     print!("{}", table.markdown());
     println!(
         "bdg eval merge: {} trials from {} parts → {}",
@@ -485,6 +524,54 @@ mod tests {
         assert!(
             twice.to_string().contains("box_3 is named twice"),
             "{twice}"
+        );
+    }
+
+    #[test]
+    fn the_header_counts_the_trials_of_each_build_and_the_unrecorded_ones() {
+        let all = held_out();
+        let variants = variant::select(&["full".to_string()]).expect("full");
+        let plan = plan::plan(&all[..1], &variants, 2, 2, 2026);
+        let mut records: Vec<TrialRecord> = plan.iter().map(TrialRecord::of).collect();
+        assert!(records
+            .iter()
+            .all(|r| r.revision == bdg_record::GIT_REVISION));
+        records[0].revision = "aaaaaaaaaaaaaaaaaaaa".into();
+        records[1].revision = "aaaaaaaaaaaaaaaaaaaa".into();
+        records[2].revision = String::new();
+        let this: String = bdg_record::GIT_REVISION.chars().take(10).collect();
+        assert_eq!(
+            builds(&records),
+            [
+                ("aaaaaaaaaa".to_string(), 2),
+                (this.clone(), 1),
+                ("unrecorded".to_string(), 1)
+            ]
+        );
+        // A record written before revisions were kept reads as unrecorded.
+        let mut json = serde_json::to_value(&records[3]).expect("json");
+        json.as_object_mut().expect("object").remove("revision");
+        let old: TrialRecord = serde_json::from_value(json).expect("an old record reads");
+        assert!(old.revision.is_empty());
+        let header = header(
+            &Settings {
+                objects_file: "objects/catalogue.toml".into(),
+                objects: vec![all[0].name.clone()],
+                variants: vec!["full".into()],
+                placements: 2,
+                trials: 2,
+                seed: 2026,
+                model: "m".into(),
+                config: "c".into(),
+            },
+            &Criterion::default(),
+            &records,
+        );
+        assert!(
+            header.contains(&format!(
+                "Trials by build revision: aaaaaaaaaa (2), {this} (1), unrecorded (1)."
+            )),
+            "{header}"
         );
     }
 }

@@ -155,6 +155,10 @@ pub struct TrialRecord {
     pub wall_s: f64,
     /// The recording, when kept.
     pub recording: Option<String>,
+    /// The git revision the trial's `bdg` was built from (empty in records written before it
+    /// was kept): a folder grown over several builds says which of its trials each one ran.
+    #[serde(default)]
+    pub revision: String,
 }
 
 impl TrialRecord {
@@ -179,6 +183,7 @@ impl TrialRecord {
             max_rotation_deg: 0.0,
             wall_s: 0.0,
             recording: None,
+            revision: bdg_record::GIT_REVISION.to_string(),
         }
     }
 

@@ -264,6 +264,7 @@ mod tests {
             max_rotation_deg: 0.0,
             wall_s: 10.0 + index as f64,
             recording: None,
+            revision: "0123456789abcdef".into(),
         }
     }
 
