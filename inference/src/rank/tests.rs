@@ -63,6 +63,17 @@ fn good_grasp(model: &RobotModel) -> [f64; DOF] {
         .joints_rad
 }
 
+/// The analytic grasp of the box with its palms 5 cm off the faces.
+fn grasp_off_the_faces(model: &RobotModel) -> [f64; DOF] {
+    let rules = GraspRules {
+        clearance_m: 0.05,
+        ..GraspRules::default()
+    };
+    analytic_grasp(model, &box_geometry(0.0), &rules)
+        .expect("palms 5 cm off the faces are reachable")
+        .joints_rad
+}
+
 /// The executor's own test arm whose pregrasp it cannot plan (rt/tests/outcomes.rs).
 const UNPLANNABLE_LEFT_ARM: [f64; 7] = [-0.97, 3.03, -2.64, 2.32, 0.46, -0.21, -1.22];
 
@@ -136,13 +147,7 @@ fn a_reachable_opposed_grasp_ranks_above_unreachable_same_way_and_under_table_on
 fn among_accepted_grasps_the_one_on_the_surface_scores_higher() {
     let model = model();
     let good = good_grasp(&model);
-    let off_rules = GraspRules {
-        clearance_m: 0.05,
-        ..GraspRules::default()
-    };
-    let off = analytic_grasp(&model, &box_geometry(0.0), &off_rules)
-        .expect("palms 5 cm off the faces are reachable")
-        .joints_rad;
+    let off = grasp_off_the_faces(&model);
     let ranked = rank(
         &model,
         &box_cloud(),
@@ -468,13 +473,7 @@ fn the_squeeze_is_traced_with_the_hands_open_as_the_executor_squeezes() {
     // does, not where its curled fingertips would already be inside the face.
     let model = model();
     // Palms 5 cm off the faces, so that the open hand has a way to go.
-    let rules = GraspRules {
-        clearance_m: 0.05,
-        ..GraspRules::default()
-    };
-    let good = analytic_grasp(&model, &box_geometry(0.0), &rules)
-        .expect("palms 5 cm off the faces are reachable")
-        .joints_rad;
+    let good = grasp_off_the_faces(&model);
     let mut curled = good;
     for side in Side::BOTH {
         let hand = side.hand();
