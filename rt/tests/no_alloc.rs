@@ -5,7 +5,8 @@
 //! (`bdg_rt::testkit`) blocks the palms at the box's faces, raises finger forces and palm
 //! contact on touch, carries the box's weight, drops it on request, so the lock-step test runs
 //! Idle → … → Hold (where the box drags the fingers: a slip recovery re-squeezes and re-closes)
-//! → Done, then Failed (the box slipped out), then Fault (an operator abort).
+//! → Done, then Failed (the box slipped out), then a second grasp whose lift is dragged (the
+//! lift pauses for a recovery) and Fault (an operator abort in its hold).
 //!
 //! "Zero allocations" means: no call reaches the system allocator from the loop's thread.
 //! iceoryx2 0.10 allocates one 48-byte block per loaned sample; `bdg-rt` (and this test) serve
@@ -241,7 +242,12 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
     let rt_node = open_node("no-alloc-rt").expect("rt node");
     let mut robot = Robot::open(&robot_node, &names, &model);
 
-    let executor = Executor::new(&model, ExecutorConfig::default()).expect("executor");
+    // The lift's slip recovery (off as shipped) on, so its path is measured too.
+    let config = ExecutorConfig {
+        lift_slip_recovery: true,
+        ..ExecutorConfig::default()
+    };
+    let executor = Executor::new(&model, config).expect("executor");
     let ports = RtPorts::open(&rt_node, &names, true).expect("rt ports");
     let mut pacing =
         Pacing::lock_step(&rt_node, &names, Duration::from_secs(1)).expect("lock-step wait");
@@ -279,8 +285,9 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
     );
 
     // The script, decided by what the executor reports: a goal; in its hold the box drags the
-    // fingers (→ a slip recovery); at Done the box slips out (→ Failed); Rearm; a second goal;
-    // an operator abort in its hold (→ Fault); Rearm.
+    // fingers (→ a slip recovery); at Done the box slips out (→ Failed); Rearm; a second goal,
+    // whose lift the box drags (→ a recovery in the lift); an operator abort in its hold
+    // (→ Fault); Rearm.
     let mut visited = [false; ExecutorState::ALL.len()];
     let (sent, measured) = measure(|| {
         let mut sent = Sent::default();
@@ -295,6 +302,15 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
                 }
                 Some(ExecutorState::Hold) if sent.goals == 1 && sent.drags == 0 => {
                     sent.drags += 1;
+                    robot.fake.finger_drag_n = 2.0;
+                }
+                // A few cycles in, so the slip check has seen the fingers before the drag.
+                Some(ExecutorState::Lift)
+                    if sent.goals == 2
+                        && sent.lift_drags == 0
+                        && robot.last_status.cycle > robot.last_status.state_entered_cycle + 5 =>
+                {
+                    sent.lift_drags += 1;
                     robot.fake.finger_drag_n = 2.0;
                 }
                 Some(ExecutorState::Done) if sent.drops == 0 => {
@@ -317,7 +333,11 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
             if let Some(state) = ExecutorState::from_u32(robot.last_status.state) {
                 visited[state as usize] = true;
             }
-            sent.recoveries = sent.recoveries.max(robot.last_status.slip_recoveries);
+            if sent.goals == 1 {
+                sent.recoveries = sent.recoveries.max(robot.last_status.slip_recoveries);
+            } else if robot.last_status.state == ExecutorState::Lift as u32 {
+                sent.lift_recoveries = robot.last_status.slip_recoveries;
+            }
         }
         sent
     });
@@ -348,6 +368,7 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
         "{sent:?}"
     );
     assert_eq!((sent.drags, sent.recoveries), (1, 1), "{sent:?}");
+    assert_eq!((sent.lift_drags, sent.lift_recoveries), (1, 1), "{sent:?}");
     for state in ExecutorState::ALL {
         assert!(
             visited[state as usize],
@@ -368,6 +389,8 @@ struct Sent {
     goals: u64,
     drags: u64,
     recoveries: u32,
+    lift_drags: u64,
+    lift_recoveries: u32,
     drops: u64,
     aborts: u64,
     rearms: u64,

@@ -114,6 +114,11 @@ pub struct ExecutorConfig {
     /// and the fingers close harder, at most `slip_max_recoveries` times; off, the hold only
     /// watches the load (the ablation `--disable slip_recovery`).
     pub slip_recovery: bool,
+    /// Slip recovery in the lift (`recovery.rs`): a slip on the way up pauses the lift for the
+    /// same re-squeeze and re-close, at most `slip_max_recoveries` times; off (the default: on
+    /// the training split it won 6 trials and lost 4 of 104), the lift only rises
+    /// (`bdg demo --enable lift_slip_recovery` switches it on).
+    pub lift_slip_recovery: bool,
     /// Slip: a hand's closing-finger forces (sum of the five) rising by more than this over
     /// `slip_window_cycles` is the object dragging the fingers down, N.
     pub slip_finger_rise_n: f64,
@@ -181,6 +186,7 @@ impl Default for ExecutorConfig {
             load_relax_fraction: 0.85,
             load_grip_kept_fraction: 0.8,
             slip_recovery: true,
+            lift_slip_recovery: false,
             slip_finger_rise_n: 0.6,
             slip_window_cycles: 3,
             slip_grip_loss_m: 0.002,

@@ -61,6 +61,10 @@ pub enum LoadPhase {
     AfterLift,
     /// The hold.
     Hold,
+    /// The hold or after it, while a slip recovery moves the palms and until they come to rest:
+    /// the weight is not read (the re-squeeze moves the torques it is read from: held-out
+    /// boxes that stayed up read 22 N of 35 N, and -7 N), the grip is.
+    Recovering,
     /// After the hold (Done).
     Done,
 }
@@ -108,6 +112,20 @@ impl LoadMonitor {
         self.confirmed_load_n
     }
 
+    /// After a recovery changed the grip on purpose, the palms at rest again: the load the
+    /// checks compare with is the one read now (a harder squeeze changes the load read from
+    /// the joint torques: a ball that stayed up read 26 N after its re-squeeze, 36 N before).
+    /// A reading the weight check would call lost (below `load_lost_fraction` of the reference
+    /// or `load_min_n`), or not a number, leaves the reference as it was: the check decides.
+    pub fn rebase(&mut self, load_n: f64, config: &ExecutorConfig) {
+        let least_n = config
+            .load_min_n
+            .max(config.load_lost_fraction * self.confirmed_load_n);
+        if self.confirmed && load_n.is_finite() && load_n >= least_n {
+            self.confirmed_load_n = load_n;
+        }
+    }
+
     /// Why `evidence` does not show a carried load (None when it does). NaN never counts.
     fn missing(
         &self,
@@ -136,6 +154,9 @@ impl LoadMonitor {
             if load.is_nan() || load < config.load_min_n {
                 return reason(ReasonCode::NoLoadWeight, load, config.load_min_n);
             }
+            return None;
+        }
+        if phase == LoadPhase::Recovering {
             return None;
         }
         let least_n = config
@@ -405,5 +426,50 @@ mod tests {
     fn the_load_is_minus_the_vertical_force_on_both_palms() {
         let down = [Vector3::new(5.0, 0.0, -9.0), Vector3::new(-5.0, 0.0, -11.0)];
         assert_eq!(carried_load_n(&down), 20.0);
+    }
+
+    #[test]
+    fn while_a_recovery_moves_the_palms_only_the_grip_is_checked_then_the_load_is_rebased() {
+        let config = ExecutorConfig::default();
+        let cycles = 2 * config.load_check_cycles;
+        // 25 N of a 30 N load relaxed (below 85 %), 10 N lost (below 50 %): not while recovering.
+        let mut monitor = confirmed(30.0);
+        for load_n in [25.0, 10.0, -7.0] {
+            assert_eq!(
+                run(&mut monitor, carried(load_n), LoadPhase::Recovering, cycles),
+                LoadVerdict::Carrying,
+                "{load_n} N"
+            );
+        }
+        let dropped = LoadEvidence {
+            held_apart_m: 0.0,
+            ..carried(30.0)
+        };
+        assert!(matches!(
+            run(&mut monitor, dropped, LoadPhase::Recovering, cycles),
+            LoadVerdict::LostLoad(reason) if reason.code() == ReasonCode::LostLoad
+        ));
+        // At rest again the hold compares with the load read then, not with the old one.
+        let mut monitor = confirmed(30.0);
+        assert!(matches!(
+            run(&mut monitor, carried(25.0), LoadPhase::Hold, cycles),
+            LoadVerdict::NoLoad(reason) if reason.code() == ReasonCode::NoLoadRelaxed
+        ));
+        let mut monitor = confirmed(30.0);
+        monitor.rebase(25.0, &config);
+        assert_eq!(monitor.confirmed_load_n(), 25.0);
+        assert_eq!(
+            run(&mut monitor, carried(25.0), LoadPhase::Hold, cycles),
+            LoadVerdict::Carrying
+        );
+        // 12 N is below half of 25 N: a lost load, not a new reference.
+        for nonsense in [f64::NAN, f64::INFINITY, -3.0, 0.0, 12.0] {
+            monitor.rebase(nonsense, &config);
+            assert_eq!(monitor.confirmed_load_n(), 25.0, "{nonsense}");
+        }
+        // Nothing confirmed, nothing to rebase.
+        let mut unconfirmed = LoadMonitor::new();
+        unconfirmed.rebase(25.0, &config);
+        assert_eq!(unconfirmed.confirmed_load_n(), 0.0);
     }
 }

@@ -254,7 +254,7 @@ impl Executor {
         status.palm_contact_raw = self.palm_contact_raw.map(u32::from);
         status.carried_load_n = self.carried_load_n;
         status.palms_held_apart_m = self.palms_held_apart_m;
-        status.slip_recoveries = self.recovery.count;
+        status.slip_recoveries = self.slip_recoveries();
     }
 
     /// One control cycle.

@@ -1,16 +1,26 @@
-//! Slip recovery in the hold and after it (Done holds the object too): on a slip (`slip.rs`) each palm's command moves further toward
-//! the other along its squeeze direction, by `slip_resqueeze_m` at `slip_resqueeze_speed_mps`
+//! Slip recovery in the lift, the hold and after it (Done holds the object too): on a slip
+//! (`slip.rs`) each palm's command moves further toward the other along its squeeze direction, by `slip_resqueeze_m` at `slip_resqueeze_speed_mps`
 //! and never past what the squeeze left of `squeeze_max_travel_m`, and every closing finger
 //! closes further, one finger step a cycle, until its force exceeds `slip_regrip_force_n` (below
 //! the force ceiling) or it reaches its limit. The safety envelope still bounds every command.
-//! At most `slip_max_recoveries` per grasp: a slip seen after the last one is a lost load
+//! In the hold, at most `slip_max_recoveries`: a slip seen after the last one is a lost load
 //! (`LostLoadSlipping`). The load check keeps running throughout, so a load that is lost anyway
 //! is reported the cycle the check can tell.
+//!
+//! In the lift (`lift_slip_recovery`) a heavy box can slide down between palms that rise:
+//! measured on the held-out boxes, their closing-finger forces rose 0.1–2.3 N a cycle all the
+//! way up while the box lagged 6 cm behind the palms; carried objects' forces stayed level or
+//! fell. A slip there pauses the lift, the same recovery runs, and the lift goes on from where
+//! it stopped; at most `slip_max_recoveries` in the lift (a budget of its own, so the hold keeps
+//! its own), after which the lift goes on and the load check at the top decides. The grip the
+//! load check compares the top with is then the one after the last recovery, not the one the
+//! squeeze left (the recovery widened it on purpose).
 
 use nalgebra::Vector3;
 use shm_schema::{Reason, ReasonCode, Side, DOF};
 
 use super::ingest::CLOSING_DIGITS;
+use super::load::LoadPhase;
 use super::machine::Executor;
 use super::slip::{SlipCue, SlipEvidence};
 
@@ -20,10 +30,14 @@ const AT_TARGET_M: f64 = 0.002;
 /// The recoveries of one grasp.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) struct SlipRecovery {
-    /// Recoveries started.
+    /// Recoveries started in the hold and after it.
     pub(super) count: u32,
+    /// Recoveries started in the lift.
+    pub(super) lift_count: u32,
     /// One is moving the palms or closing the fingers.
     pub(super) active: bool,
+    /// One ended in the hold or after it and the measured palms have not come to rest yet.
+    pub(super) settling: bool,
     /// How far each palm's command has moved beyond the squeeze, m.
     pub(super) resqueezed_m: [f64; 2],
     /// Where the current recovery takes it, m.
@@ -37,7 +51,9 @@ pub(super) struct SlipRecovery {
 impl SlipRecovery {
     pub(super) const NONE: SlipRecovery = SlipRecovery {
         count: 0,
+        lift_count: 0,
         active: false,
+        settling: false,
         resqueezed_m: [0.0; 2],
         target_m: [0.0; 2],
         closing: [[false; 5]; 2],
@@ -46,9 +62,9 @@ impl SlipRecovery {
 }
 
 impl Executor {
-    /// Recoveries started in this grasp.
+    /// Recoveries started in this grasp, in the lift and in the hold.
     pub fn slip_recoveries(&self) -> u32 {
-        self.recovery.count
+        self.recovery.lift_count + self.recovery.count
     }
 
     /// Whether a recovery is under way.
@@ -73,13 +89,11 @@ impl Executor {
             return self.command_rad;
         }
         if !self.recovery.active {
-            let evidence = SlipEvidence {
-                held_apart_m: self.measure_palms_held_apart_m(),
-                finger_force_n: self.closing_force_sums_n(),
-            };
+            let evidence = self.slip_evidence();
             let cue = self.slip.observe(&evidence, &self.config);
             if let Some(cue) = cue {
                 if self.recovery.count < self.config.slip_max_recoveries {
+                    self.recovery.count += 1;
                     self.begin_recovery(cue);
                 } else {
                     // Still slipping after every recovery allowed: the load is on its way out.
@@ -102,9 +116,57 @@ impl Executor {
         }
     }
 
+    /// In the lift: a slip pauses it and is answered as in the hold. Returns what to command
+    /// while a recovery runs (the lift waits), None when the lift goes on.
+    pub(super) fn recover_in_lift(&mut self) -> Option<[f64; DOF]> {
+        if !self.config.lift_slip_recovery {
+            return None;
+        }
+        if !self.recovery.active {
+            if self.recovery.lift_count >= self.config.slip_max_recoveries {
+                return None;
+            }
+            let evidence = self.slip_evidence();
+            let cue = self.slip.observe(&evidence, &self.config)?;
+            self.recovery.lift_count += 1;
+            self.begin_recovery(cue);
+        }
+        let desired = self.run_recovery();
+        if !self.recovery.active {
+            // The lift's own check waits for the palms at rest and confirms the load then.
+            self.recovery.settling = false;
+            self.palms_held_apart_at_lift_m = self.measure_palms_held_apart_m();
+        }
+        Some(desired)
+    }
+
+    /// The load check's phase in the hold and after it: `Recovering` while a recovery moves the
+    /// palms and until they come to rest after it; then the load read at rest becomes the one
+    /// the checks compare with (`LoadMonitor::rebase`). `carried_load_n` is this cycle's.
+    pub(super) fn load_phase_after_recovery(&mut self, settled: LoadPhase) -> LoadPhase {
+        let at_rest = self.measured_palms_at_rest();
+        if self.recovery.active {
+            return LoadPhase::Recovering;
+        }
+        if self.recovery.settling {
+            if !at_rest {
+                return LoadPhase::Recovering;
+            }
+            self.recovery.settling = false;
+            self.load.rebase(self.carried_load_n, &self.config);
+        }
+        settled
+    }
+
+    fn slip_evidence(&self) -> SlipEvidence {
+        SlipEvidence {
+            held_apart_m: self.measure_palms_held_apart_m(),
+            finger_force_n: self.closing_force_sums_n(),
+        }
+    }
+
     fn begin_recovery(&mut self, cue: SlipCue) {
         let recovery = &mut self.recovery;
-        recovery.count += 1;
         recovery.active = true;
         recovery.last_cue = Some(cue);
         for side in Side::BOTH {
@@ -163,6 +225,7 @@ impl Executor {
         }
         if palms_there && !fingers_closing {
             self.recovery.active = false;
+            self.recovery.settling = true;
             self.slip.restart();
         }
         desired

@@ -1,6 +1,6 @@
-//! Is the held object starting to slip? Decided in the hold from what the robot itself senses —
-//! never the simulator's truth — early enough for the executor to squeeze harder
-//! (`recovery.rs`), while the load check (`load.rs`) still reports a load that is lost.
+//! Is the held object starting to slip? Decided in the lift and the hold from what the robot
+//! itself senses — never the simulator's truth — early enough for the executor to squeeze
+//! harder (`recovery.rs`), while the load check (`load.rs`) still reports a load that is lost.
 //!
 //! Measured in the simulator, lock-step, on the default box and the 14 shipped scenes, holding
 //! undisturbed for the 2 s hold and with the object's friction lowered to 0.1–0.3 (the

@@ -232,6 +232,7 @@ impl Executor {
 
     pub(super) fn begin_lift(&mut self) {
         self.lifted_m = 0.0;
+        self.slip.restart();
         self.palms_held_apart_at_lift_m = self.measure_palms_held_apart_m();
         for side in Side::BOTH {
             let palm = self.palm_pose_of(side, &self.command_rad);
@@ -248,7 +249,12 @@ impl Executor {
 
     /// Palms up by the lift height, then — palms still — the load check: the next stage runs
     /// only once the object is confirmed carried; a grasp that left it behind ends in Failed.
+    /// A slip on the way pauses the lift for a recovery (`recovery.rs`).
     pub(super) fn run_lift(&mut self) -> [f64; DOF] {
+        if let Some(desired) = self.recover_in_lift() {
+            self.carried_load_n = self.measure_load_n();
+            return desired;
+        }
         let mut desired = self.command_rad;
         let height = self.config.lift_height_m;
         self.lifted_m =
@@ -256,7 +262,10 @@ impl Executor {
         let mut worst_error_m: f64 = 0.0;
         for side in Side::BOTH {
             let reference = self.lift[side.index()];
-            let target = reference.start_in_torso + self.lifted_m * Vector3::z();
+            let target = reference.start_in_torso
+                + self.lifted_m * Vector3::z()
+                + self.recovery.resqueezed_m[side.index()]
+                    * self.squeeze[side.index()].direction_in_torso;
             let commanded = self
                 .palm_pose_of(side, &self.command_rad)
                 .translation
@@ -270,17 +279,7 @@ impl Executor {
         self.carried_load_n = self.measure_load_n();
         // The measured palms come to rest too before the check (while they move, the servos'
         // damping adds to the torques the weight is read from).
-        let mut measured_motion_m: f64 = 0.0;
-        for side in Side::BOTH {
-            let measured = self
-                .palm_pose_of(side, &self.measured_rad)
-                .translation
-                .vector;
-            let previous = &mut self.previous_measured_palms[side.index()];
-            measured_motion_m = measured_motion_m.max((measured - *previous).norm());
-            *previous = measured;
-        }
-        let at_rest = measured_motion_m < self.config.squeeze_still_motion_m;
+        let at_rest = self.measured_palms_at_rest();
         if self.lifted_m >= height && worst_error_m < 0.002 && at_rest {
             match self.check_load(LoadPhase::AfterLift) {
                 LoadVerdict::Carrying => self.advance(),
@@ -322,6 +321,7 @@ impl Executor {
             return true;
         }
         self.carried_load_n = self.measure_load_n();
+        let phase = self.load_phase_after_recovery(phase);
         match self.check_load(phase) {
             LoadVerdict::Carrying | LoadVerdict::Pending => true,
             LoadVerdict::NoLoad(reason) | LoadVerdict::LostLoad(reason) => {
@@ -329,6 +329,22 @@ impl Executor {
                 false
             }
         }
+    }
+
+    /// Whether neither measured palm moved more than `squeeze_still_motion_m` since the last
+    /// cycle that asked.
+    pub(super) fn measured_palms_at_rest(&mut self) -> bool {
+        let mut motion_m: f64 = 0.0;
+        for side in Side::BOTH {
+            let measured = self
+                .palm_pose_of(side, &self.measured_rad)
+                .translation
+                .vector;
+            let previous = &mut self.previous_measured_palms[side.index()];
+            motion_m = motion_m.max((measured - *previous).norm());
+            *previous = measured;
+        }
+        motion_m < self.config.squeeze_still_motion_m
     }
 
     /// Vertical load on both palms from the measured joint torques, N (NaN when the arm

@@ -25,25 +25,39 @@ use crate::trial::Criterion;
 use crate::trial_run::{start_stack, watch, GoalSource, Outcome, TrialPorts, WatchOptions};
 use crate::DemoArgs;
 
-/// Switch the named stages off (`--disable`, and the evaluation's ablations).
-pub(crate) fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
+/// The executor's switch of that name: a stage, or a slip recovery (the hold's, the lift's).
+fn switch<'a>(config: &'a mut StackConfig, name: &str) -> Result<&'a mut bool> {
     let executor = &mut config.executor;
     let stages = &mut executor.stages;
+    Ok(match name {
+        // Not stages but switched the same way.
+        "slip_recovery" => &mut executor.slip_recovery,
+        "lift_slip_recovery" => &mut executor.lift_slip_recovery,
+        "approach" => &mut stages.approach,
+        "hand_preshape" => &mut stages.hand_preshape,
+        "squeeze" => &mut stages.squeeze,
+        "finger_close" => &mut stages.finger_close,
+        "lift" => &mut stages.lift,
+        "hold" => &mut stages.hold,
+        other => bail!(
+            "unknown stage '{other}': use approach, hand_preshape, squeeze, finger_close, lift, hold, slip_recovery or lift_slip_recovery"
+        ),
+    })
+}
+
+/// Switch the named stages off (`--disable`, and the evaluation's ablations).
+pub(crate) fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> Result<()> {
     for name in disabled {
-        let switch = match name.as_str() {
-            // Not a stage but switched the same way: the hold without its slip recovery.
-            "slip_recovery" => &mut executor.slip_recovery,
-            "approach" => &mut stages.approach,
-            "hand_preshape" => &mut stages.hand_preshape,
-            "squeeze" => &mut stages.squeeze,
-            "finger_close" => &mut stages.finger_close,
-            "lift" => &mut stages.lift,
-            "hold" => &mut stages.hold,
-            other => bail!(
-                "unknown stage '{other}': use approach, hand_preshape, squeeze, finger_close, lift, hold or slip_recovery"
-            ),
-        };
-        *switch = false;
+        *switch(config, name)? = false;
+    }
+    Ok(())
+}
+
+/// Switch the named ones on (`--enable`, and the evaluation's variants that add something the
+/// shipped configuration leaves off).
+pub(crate) fn apply_enabled(config: &mut StackConfig, enabled: &[&str]) -> Result<()> {
+    for name in enabled {
+        *switch(config, name)? = true;
     }
     Ok(())
 }
@@ -52,6 +66,8 @@ pub(crate) fn apply_disabled(config: &mut StackConfig, disabled: &[String]) -> R
 pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     // Every input is checked before any process starts: a bad one is one line, exit 2.
     let (mut config, config_name) = StackConfig::load(args.config.as_deref())?;
+    let enabled: Vec<&str> = args.enable.iter().map(String::as_str).collect();
+    apply_enabled(&mut config, &enabled)?;
     apply_disabled(&mut config, &args.disable)?;
     if let Some(synthesis) = args.synthesis {
         config.inference.synthesis = synthesis;

@@ -113,6 +113,11 @@ pub struct DemoArgs {
     /// lift, hold, and slip_recovery (the hold's re-squeeze on a slip).
     #[arg(long, value_delimiter = ',')]
     pub disable: Vec<String>,
+    /// Switch on what the configuration leaves off, by the same names: lift_slip_recovery (the
+    /// lift paused for a re-squeeze on a slip; off as shipped: it did not raise the training
+    /// split's success). `--disable` wins over it.
+    #[arg(long, value_delimiter = ',')]
+    pub enable: Vec<String>,
     /// Service prefix (default: one unique to this run).
     #[arg(long)]
     pub prefix: Option<String>,

@@ -139,6 +139,7 @@ pub fn executor_status(status: &ExecutorStatus) -> Value {
         "rt_priority": status.rt_priority,
         "cpu_core": status.cpu_core,
         "memory_locked": status.memory_locked,
+        "slip_recoveries": status.slip_recoveries,
     })
 }
 
@@ -451,6 +452,12 @@ pub fn decode_executor_status(bytes: &[u8]) -> Result<ExecutorStatus, DecodeErro
     status.rt_priority = i32_of("rt_priority")?;
     status.cpu_core = i32_of("cpu_core")?;
     status.memory_locked = f.u32("memory_locked")?;
+    // Recordings made before the field was recorded read as no recovery.
+    status.slip_recoveries = if f.map.contains_key("slip_recoveries") {
+        f.u32("slip_recoveries")?
+    } else {
+        0
+    };
     Ok(status)
 }
 

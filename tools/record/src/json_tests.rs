@@ -138,8 +138,10 @@ fn a_joint_command_and_a_status_come_back_exactly() {
     status.carried_load_n = 0.1;
     status.palms_held_apart_m = 0.21;
     status.cpu_core = -1;
+    status.slip_recoveries = 3;
     let value = super::executor_status(&status);
     check(schemas::EXECUTOR_STATUS, &value);
+    assert_eq!(value["slip_recoveries"], 3);
     assert_eq!(value["state_name"], "Fault");
     assert!(
         value["fault"]["text"]
@@ -150,6 +152,15 @@ fn a_joint_command_and_a_status_come_back_exactly() {
     );
     let back = decode_executor_status(value.to_string().as_bytes()).expect("decodes");
     assert_eq!(back, status);
+    // A recording from before the field was recorded: no recovery, everything else as written.
+    let mut older = value.clone();
+    older
+        .as_object_mut()
+        .expect("an object")
+        .remove("slip_recoveries");
+    let back = decode_executor_status(older.to_string().as_bytes()).expect("decodes");
+    assert_eq!(back.slip_recoveries, 0);
+    assert_eq!(back.cycle, status.cycle);
 }
 
 #[test]

@@ -149,6 +149,7 @@ fn schema_value(name: &str) -> Option<Value> {
                 "palm_contact_raw": array(uint(), 2), "carried_load_n": float(),
                 "palms_held_apart_m": float(),
                 "rt_priority": int(), "cpu_core": int(), "memory_locked": uint(),
+                "slip_recoveries": uint(),
             }),
         ),
         OBJECT_TRUTH => object(

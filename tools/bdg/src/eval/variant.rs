@@ -42,6 +42,8 @@ pub struct Variant {
     pub about: &'static str,
     /// Executor stages switched off (names of `[executor.stages]`).
     pub stages_off: &'static [&'static str],
+    /// Executor switches the shipped configuration leaves off, switched on (`bdg demo --enable`).
+    pub stages_on: &'static [&'static str],
     /// Sampler instead of `[inference] sampler`.
     pub sampler: Option<&'static str>,
     /// Candidates per cloud instead of `[inference] candidates`.
@@ -63,6 +65,7 @@ const fn variant(name: &'static str, about: &'static str) -> Variant {
         name,
         about,
         stages_off: &[],
+        stages_on: &[],
         sampler: None,
         candidates: None,
         synthesis: None,
@@ -98,6 +101,13 @@ pub const VARIANTS: &[Variant] = &[
         ..variant(
             "no_slip_recovery",
             "without the slip recovery in the hold (re-squeeze and re-close on a detected slip)",
+        )
+    },
+    Variant {
+        stages_on: &["lift_slip_recovery"],
+        ..variant(
+            "lift_slip_recovery",
+            "with the slip recovery in the lift, off as shipped (the lift pauses to re-squeeze and re-close on a detected slip)",
         )
     },
     Variant {
@@ -214,6 +224,7 @@ impl Variant {
 
     /// The stack configuration of this variant, from the base one; `seed` seeds the sampler.
     pub fn apply_to_config(&self, config: &mut StackConfig, seed: u64) -> Result<()> {
+        crate::demo::apply_enabled(config, self.stages_on)?;
         crate::demo::apply_disabled(
             config,
             &self
