@@ -277,7 +277,7 @@ pub struct ExecutorStatus {
     /// 1 when mlockall succeeded.
     pub memory_locked: u32,
     /// Slip recoveries the executor started in the current grasp (re-squeeze and re-close in
-    /// the hold; 0 when slip recovery is off).
+    /// the lift, when `lift_slip_recovery` is on, and in the hold; 0 when both are off).
     pub slip_recoveries: u32,
 }
 
