@@ -144,17 +144,16 @@ impl Executor {
     /// palms and until they come to rest after it; then the load read at rest becomes the one
     /// the checks compare with (`LoadMonitor::rebase`). `carried_load_n` is this cycle's.
     pub(super) fn load_phase_after_recovery(&mut self, settled: LoadPhase) -> LoadPhase {
+        if !self.recovery.active && !self.recovery.settling {
+            return settled;
+        }
+        // Read every cycle of a recovery, so the first settling cycle compares with the last.
         let at_rest = self.measured_palms_at_rest();
-        if self.recovery.active {
+        if self.recovery.active || !at_rest {
             return LoadPhase::Recovering;
         }
-        if self.recovery.settling {
-            if !at_rest {
-                return LoadPhase::Recovering;
-            }
-            self.recovery.settling = false;
-            self.load.rebase(self.carried_load_n, &self.config);
-        }
+        self.recovery.settling = false;
+        self.load.rebase(self.carried_load_n, &self.config);
         settled
     }
 

@@ -330,6 +330,20 @@ mod tests {
             .apply_to_config(&mut config, 7)
             .unwrap();
         assert_eq!(config.inference.candidates, 1);
+        // A switch the shipped configuration leaves off, switched on by its variant only.
+        assert!(!base.executor.lift_slip_recovery);
+        let mut config = base.clone();
+        by_name("lift_slip_recovery")
+            .unwrap()
+            .apply_to_config(&mut config, 7)
+            .unwrap();
+        assert!(config.executor.lift_slip_recovery && config.executor.slip_recovery);
+        let mut config = base.clone();
+        by_name("no_slip_recovery")
+            .unwrap()
+            .apply_to_config(&mut config, 7)
+            .unwrap();
+        assert!(!config.executor.slip_recovery && !config.executor.lift_slip_recovery);
 
         let base_scene = SceneConfig::default();
         let mut scene = base_scene.clone();
