@@ -11,13 +11,18 @@
 //! - once both palms press and rise, the object comes along ([`FakeObject::anchored`] keeps it on
 //!   the table instead) and its weight hangs from the palms: the arm joint torques become
 //!   `-Jᵀ w` for `w` = half the weight down at each palm, as a real arm's torque sensing reads;
+//! - with [`FakeRobot::pinched_by`] set, one hand carries it alone (the single-hand baseline):
+//!   once all five of that hand's closing fingers touch, it rises with that palm and its whole
+//!   weight hangs there;
 //! - [`FakeRobot::drop_object`] lets it fall out; [`FakeRobot::finger_drag_n`] adds a force to
 //!   every closing finger, as an object sliding down through the fingers drags them (a slip).
 
 use bdg_model::grasp::{analytic_grasp, GraspError, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel, ARM_JOINTS};
 use nalgebra::{SVector, Vector3, Vector6};
-use shm_schema::{Digit, GraspSet, HandSense, Header, JointState, Side, Zeroable, DOF, PADS};
+use shm_schema::{
+    Digit, GraspSet, HandSense, Header, JointState, Side, Zeroable, DOF, JOINT_LIMITS, PADS,
+};
 
 use crate::executor::{CommandOut, ExecutorConfig};
 
@@ -68,6 +73,9 @@ pub struct FakeRobot {
     pub dead_pads: bool,
     /// Added to every closing finger's force, N (a slipping object drags the fingers).
     pub finger_drag_n: f64,
+    /// The hand that carries the object alone once its fingers close on it (None: both palms
+    /// must press it).
+    pub pinched_by: Option<Side>,
     blocked: [bool; 2],
     /// Commanded palm height when both palms first pressed the object, m.
     grip_z_m: Option<f64>,
@@ -88,6 +96,7 @@ impl FakeRobot {
             stuck_finger: None,
             dead_pads: false,
             finger_drag_n: 0.0,
+            pinched_by: None,
             blocked: [false; 2],
             grip_z_m: None,
             object_lift_m: 0.0,
@@ -145,8 +154,16 @@ impl FakeRobot {
                 }
             }
         }
-        let palm_z = 0.5 * (commanded_z[0] + commanded_z[1]);
-        let gripped = self.blocked == [true, true];
+        let (palm_z, gripped) = match self.pinched_by {
+            Some(side) => (
+                commanded_z[side.index()],
+                object.is_some() && self.fingers_touch(side),
+            ),
+            None => (
+                0.5 * (commanded_z[0] + commanded_z[1]),
+                self.blocked == [true, true],
+            ),
+        };
         match (object, gripped, self.grip_z_m) {
             (Some(object), true, Some(grip_z)) if !object.anchored => {
                 self.object_lift_m = (palm_z - grip_z).max(0.0);
@@ -167,9 +184,23 @@ impl FakeRobot {
         }
     }
 
-    /// Whether both palms hold the object off the table.
+    /// Whether all five closing fingers of `side` are past the contact angle, or closed as far
+    /// as they go (the thumb's bend stops at 0.59 rad).
+    fn fingers_touch(&self, side: Side) -> bool {
+        let start = side.hand().start;
+        (start..start + 5).all(|index| {
+            let closed_rad = JOINT_LIMITS[index].upper_rad - 1e-9;
+            self.position_rad[index] > self.contact_angle_rad.min(closed_rad)
+        })
+    }
+
+    /// Whether both palms (or the pinching hand) hold the object off the table.
     pub fn carrying(&self) -> bool {
-        self.blocked == [true, true] && self.object_lift_m > 0.0
+        let gripped = match self.pinched_by {
+            Some(side) => self.object.is_some() && !self.dropped && self.fingers_touch(side),
+            None => self.blocked == [true, true],
+        };
+        gripped && self.object_lift_m > 0.0
     }
 
     /// Write the robot's measurement into `state` and `sense` with a new seq (headers keep
@@ -197,11 +228,17 @@ impl FakeRobot {
                     taxels[pad.offset + pad.len() / 2] = PALM_CONTACT_RAW;
                 }
             }
-            if self.carrying() {
-                // Half the weight hangs from each palm: τ = -Jᵀ w.
+            let share = match self.pinched_by {
+                None => 0.5,
+                Some(pinching) if pinching == side => 1.0,
+                Some(_) => 0.0,
+            };
+            if self.carrying() && share > 0.0 {
+                // Half the weight hangs from each palm (all of it from a pinching hand):
+                // τ = -Jᵀ w.
                 let q = arm_q(side, &self.position_rad);
                 let jacobian = self.model.arm(side).jacobian(&q);
-                let wrench = Vector6::new(0.0, 0.0, -0.5 * mass * GRAVITY_MPS2, 0.0, 0.0, 0.0);
+                let wrench = Vector6::new(0.0, 0.0, -share * mass * GRAVITY_MPS2, 0.0, 0.0, 0.0);
                 let torque: SVector<f64, ARM_JOINTS> = -(jacobian.transpose() * wrench);
                 for (offset, index) in side.arm().enumerate() {
                     state.effort_nm[index] = torque[offset];

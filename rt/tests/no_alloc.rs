@@ -6,7 +6,8 @@
 //! contact on touch, carries the box's weight, drops it on request, so the lock-step test runs
 //! Idle → … → Hold (where the box drags the fingers: a slip recovery re-squeezes and re-closes)
 //! → Done, then Failed (the box slipped out), then a second grasp whose lift is dragged (the
-//! lift pauses for a recovery) and Fault (an operator abort in its hold).
+//! lift pauses for a recovery) and Fault (an operator abort in its hold). A one-hand grasp (the
+//! single-hand baseline's executor) runs every state but the squeeze and Fault the same way.
 //!
 //! "Zero allocations" means: no call reaches the system allocator from the loop's thread.
 //! iceoryx2 0.10 allocates one 48-byte block per loaned sample; `bdg-rt` (and this test) serve
@@ -24,12 +25,12 @@ use bdg_rt::driver::{
     drive, pool_served_on_this_thread, use_pool_on_this_thread, CycleRunner, LoopExit, Pacing,
     RtAllocator, RtPorts,
 };
-use bdg_rt::executor::{Executor, ExecutorConfig};
+use bdg_rt::executor::{Executor, ExecutorConfig, HandsInUse};
 use bdg_rt::testkit::{default_box_goal, FakeObject, FakeRobot};
 use shm_schema::ports::{open_node, EventQos, Listener, Notifier, Publisher, Subscriber};
 use shm_schema::{
     source, ExecutorState, ExecutorStatus, GraspSet, HandSense, Header, JointCommand, JointState,
-    OperatorCommand, OperatorCommandKind, RgbdFrame, ServiceNames, Zeroable,
+    OperatorCommand, OperatorCommandKind, RgbdFrame, ServiceNames, Side, Zeroable,
 };
 
 /// Counts calls into the system allocator made by one thread (the one under test), by kernel
@@ -233,32 +234,64 @@ impl Robot {
     }
 }
 
-#[test]
-fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
-    let names = unique_names("lockstep");
-    let model = RobotModel::own().expect("own model");
-    let goal = hug_goal(&model);
-    let robot_node = open_node("no-alloc-robot").expect("robot node");
-    let rt_node = open_node("no-alloc-rt").expect("rt node");
-    let mut robot = Robot::open(&robot_node, &names, &model);
+/// The executor's loop and the stand-in robot over real ports, in lock-step, warm.
+struct LockStep {
+    robot: Robot,
+    runner: CycleRunner<Executor>,
+    pacing: Pacing,
+    stop: AtomicBool,
+    // The nodes outlive the ports opened on them.
+    _robot_node: shm_schema::ports::Node<shm_schema::ports::Ipc>,
+    _rt_node: shm_schema::ports::Node<shm_schema::ports::Ipc>,
+}
 
-    // The lift's slip recovery (off as shipped) on, so its path is measured too.
-    let config = ExecutorConfig {
-        lift_slip_recovery: true,
-        ..ExecutorConfig::default()
-    };
-    let executor = Executor::new(&model, config).expect("executor");
-    let ports = RtPorts::open(&rt_node, &names, true).expect("rt ports");
-    let mut pacing =
-        Pacing::lock_step(&rt_node, &names, Duration::from_secs(1)).expect("lock-step wait");
-    let mut runner = CycleRunner::new(ports, executor, RtStatusFields::default());
-    let stop = AtomicBool::new(false);
+/// Cycles run before measuring.
+const WARM_UP_CYCLES: u64 = 50;
 
-    // One lock-step hand-shake, exactly as the simulator and bdg-rt do it.
-    let cycle = |robot: &mut Robot, runner: &mut CycleRunner<Executor>, pacing: &mut Pacing| {
+impl LockStep {
+    /// Warm-up, as bdg-rt does it: connect every port now, pool on; then a few cycles for the
+    /// first samples and lazily initialised state.
+    fn warm(test: &str, model: &RobotModel, config: ExecutorConfig) -> Self {
+        let names = unique_names(test);
+        let robot_node = open_node(&format!("no-alloc-robot-{test}")).expect("robot node");
+        let rt_node = open_node(&format!("no-alloc-rt-{test}")).expect("rt node");
+        let robot = Robot::open(&robot_node, &names, model);
+        let executor = Executor::new(model, config).expect("executor");
+        let ports = RtPorts::open(&rt_node, &names, true).expect("rt ports");
+        let pacing =
+            Pacing::lock_step(&rt_node, &names, Duration::from_secs(1)).expect("lock-step wait");
+        let mut rig = LockStep {
+            robot,
+            runner: CycleRunner::new(ports, executor, RtStatusFields::default()),
+            pacing,
+            stop: AtomicBool::new(false),
+            _robot_node: robot_node,
+            _rt_node: rt_node,
+        };
+        rig.robot.grasp.update_connections().expect("connect");
+        rig.robot.operator.update_connections().expect("connect");
+        rig.runner.ports().update_connections().expect("connect");
+        use_pool_on_this_thread(true);
+        for _ in 0..WARM_UP_CYCLES {
+            rig.cycle();
+        }
+        assert_eq!(
+            rig.robot.last_command.state_seq,
+            rig.robot.seq(),
+            "lock-step command answers the state"
+        );
+        rig
+    }
+
+    /// One lock-step hand-shake, exactly as the simulator and bdg-rt do it.
+    fn cycle(&mut self) {
+        let robot = &mut self.robot;
         robot.publish_state();
         robot.state_ready.notify().expect("notify state");
-        assert_eq!(drive(runner, pacing, &stop, Some(1)), LoopExit::MaxCycles);
+        assert_eq!(
+            drive(&mut self.runner, &mut self.pacing, &self.stop, Some(1)),
+            LoopExit::MaxCycles
+        );
         assert!(
             robot
                 .command_ready
@@ -267,22 +300,24 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
                 >= 1
         );
         robot.follow();
-    };
-
-    // Warm-up, as bdg-rt does it: connect every port now, pool on; then a few cycles for the
-    // first samples and lazily initialised state.
-    robot.grasp.update_connections().expect("connect");
-    robot.operator.update_connections().expect("connect");
-    runner.ports().update_connections().expect("connect");
-    use_pool_on_this_thread(true);
-    for _ in 0..50 {
-        cycle(&mut robot, &mut runner, &mut pacing);
     }
-    assert_eq!(
-        robot.last_command.state_seq,
-        robot.seq(),
-        "lock-step command answers the state"
-    );
+
+    /// The executor's state in the newest status.
+    fn state(&self) -> Option<ExecutorState> {
+        ExecutorState::from_u32(self.robot.last_status.state)
+    }
+}
+
+#[test]
+fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
+    let model = RobotModel::own().expect("own model");
+    let goal = hug_goal(&model);
+    // The lift's slip recovery (off as shipped) on, so its path is measured too.
+    let config = ExecutorConfig {
+        lift_slip_recovery: true,
+        ..ExecutorConfig::default()
+    };
+    let mut rig = LockStep::warm("lockstep", &model, config);
 
     // The script, decided by what the executor reports: a goal; in its hold the box drags the
     // fingers (→ a slip recovery); at Done the box slips out (→ Failed); Rearm; a second goal,
@@ -292,51 +327,54 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
     let (sent, measured) = measure(|| {
         let mut sent = Sent::default();
         for _ in 0..CYCLES {
-            let state = ExecutorState::from_u32(robot.last_status.state);
+            let state = rig.state();
             match state {
                 Some(ExecutorState::Idle) if sent.goals == sent.rearms && sent.goals < 2 => {
                     sent.goals += 1;
                     let mut set = goal;
                     set.header = Header::now(sent.goals, source::LAUNCHER);
-                    robot.grasp.publish(&set).expect("publish goal");
+                    rig.robot.grasp.publish(&set).expect("publish goal");
                 }
                 Some(ExecutorState::Hold) if sent.goals == 1 && sent.drags == 0 => {
                     sent.drags += 1;
-                    robot.fake.finger_drag_n = 2.0;
+                    rig.robot.fake.finger_drag_n = 2.0;
                 }
                 // A few cycles in, so the slip check has seen the fingers before the drag.
                 Some(ExecutorState::Lift)
                     if sent.goals == 2
                         && sent.lift_drags == 0
-                        && robot.last_status.cycle > robot.last_status.state_entered_cycle + 5 =>
+                        && rig.robot.last_status.cycle
+                            > rig.robot.last_status.state_entered_cycle + 5 =>
                 {
                     sent.lift_drags += 1;
-                    robot.fake.finger_drag_n = 2.0;
+                    rig.robot.fake.finger_drag_n = 2.0;
                 }
                 Some(ExecutorState::Done) if sent.drops == 0 => {
                     sent.drops += 1;
-                    robot.fake.drop_object();
+                    rig.robot.fake.drop_object();
                 }
                 Some(ExecutorState::Hold) if sent.goals == 2 && sent.aborts == 0 => {
                     sent.aborts += 1;
-                    robot.send_operator(sent.operator_seq(), OperatorCommandKind::Abort);
+                    rig.robot
+                        .send_operator(sent.operator_seq(), OperatorCommandKind::Abort);
                 }
                 Some(ExecutorState::Failed | ExecutorState::Fault) if sent.rearms < sent.goals => {
                     sent.rearms += 1;
-                    robot.fake.restore_object();
-                    robot.fake.finger_drag_n = 0.0;
-                    robot.send_operator(sent.operator_seq(), OperatorCommandKind::Rearm);
+                    rig.robot.fake.restore_object();
+                    rig.robot.fake.finger_drag_n = 0.0;
+                    rig.robot
+                        .send_operator(sent.operator_seq(), OperatorCommandKind::Rearm);
                 }
                 _ => {}
             }
-            cycle(&mut robot, &mut runner, &mut pacing);
-            if let Some(state) = ExecutorState::from_u32(robot.last_status.state) {
+            rig.cycle();
+            if let Some(state) = ExecutorState::from_u32(rig.robot.last_status.state) {
                 visited[state as usize] = true;
             }
             if sent.goals == 1 {
-                sent.recoveries = sent.recoveries.max(robot.last_status.slip_recoveries);
-            } else if robot.last_status.state == ExecutorState::Lift as u32 {
-                sent.lift_recoveries = robot.last_status.slip_recoveries;
+                sent.recoveries = sent.recoveries.max(rig.robot.last_status.slip_recoveries);
+            } else if rig.robot.last_status.state == ExecutorState::Lift as u32 {
+                sent.lift_recoveries = rig.robot.last_status.slip_recoveries;
             }
         }
         sent
@@ -346,7 +384,7 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
         measured.heap,
         HeapOps::default(),
         "the measured cycles entered the system allocator; counters {:?}",
-        runner.counters()
+        rig.runner.counters()
     );
     // Exactly iceoryx2's one block per loan came from the pool: 2 robot and 2 executor
     // publishes a cycle, the goals and the operator commands. Anything more would be the loop
@@ -357,10 +395,10 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
         "{measured:?} {sent:?}"
     );
     // The measured cycles really ran the loop through every state.
-    let counters = runner.counters();
-    assert_eq!(counters.cycles, 50 + CYCLES);
-    assert_eq!(counters.commands_published, 50 + CYCLES);
-    assert_eq!(counters.port_errors, 0, "{:?}", runner.last_error());
+    let counters = rig.runner.counters();
+    assert_eq!(counters.cycles, WARM_UP_CYCLES + CYCLES);
+    assert_eq!(counters.commands_published, WARM_UP_CYCLES + CYCLES);
+    assert_eq!(counters.port_errors, 0, "{:?}", rig.runner.last_error());
     assert_eq!(counters.grasp_sets_received, sent.goals);
     assert_eq!(
         (sent.goals, sent.drops, sent.aborts, sent.rearms),
@@ -375,10 +413,84 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
             "never reached {state:?}: {visited:?}"
         );
     }
-    assert_eq!(robot.last_status.cycle, 50 + CYCLES);
-    assert_eq!(robot.last_status.lock_step, 1);
-    assert_eq!(robot.last_command.state_seq, robot.seq());
+    assert_eq!(rig.robot.last_status.cycle, WARM_UP_CYCLES + CYCLES);
+    assert_eq!(rig.robot.last_status.lock_step, 1);
+    assert_eq!(rig.robot.last_command.state_seq, rig.robot.seq());
 }
+
+#[test]
+fn lock_step_cycles_of_a_one_hand_grasp_allocate_nothing() {
+    let model = RobotModel::own().expect("own model");
+    let goal = hug_goal(&model);
+    // The single-hand baseline's executor: the right hand alone pinches and lifts the box.
+    let mut config = ExecutorConfig {
+        hands: HandsInUse::Right,
+        slip_recovery: false,
+        ..ExecutorConfig::default()
+    };
+    config.stages.squeeze = false;
+    let mut rig = LockStep::warm("onehand", &model, config);
+    rig.robot.fake.pinched_by = Some(Side::Right);
+    let resting = rig.robot.last_command.position_rad[Side::Left.arm()].to_vec();
+
+    // A goal; at Done the box slips out (→ Failed); Rearm.
+    let mut visited = [false; ExecutorState::ALL.len()];
+    let mut resting_moved = false;
+    let (sent, measured) = measure(|| {
+        let mut sent = Sent::default();
+        for _ in 0..ONE_HAND_CYCLES {
+            match rig.state() {
+                Some(ExecutorState::Idle) if sent.goals == 0 => {
+                    sent.goals += 1;
+                    let mut set = goal;
+                    set.header = Header::now(sent.goals, source::LAUNCHER);
+                    rig.robot.grasp.publish(&set).expect("publish goal");
+                }
+                Some(ExecutorState::Done) if sent.drops == 0 => {
+                    sent.drops += 1;
+                    rig.robot.fake.drop_object();
+                }
+                Some(ExecutorState::Failed) if sent.rearms == 0 => {
+                    sent.rearms += 1;
+                    rig.robot
+                        .send_operator(sent.operator_seq(), OperatorCommandKind::Rearm);
+                }
+                _ => {}
+            }
+            rig.cycle();
+            if let Some(state) = rig.state() {
+                visited[state as usize] = true;
+            }
+            resting_moved |= rig.robot.last_command.position_rad[Side::Left.arm()] != resting[..];
+        }
+        sent
+    });
+
+    assert_eq!(
+        measured.heap,
+        HeapOps::default(),
+        "{:?}",
+        rig.runner.counters()
+    );
+    assert_eq!(
+        measured.pool_served,
+        4 * ONE_HAND_CYCLES + sent.goals + sent.rearms,
+        "{measured:?} {sent:?}"
+    );
+    assert_eq!((sent.goals, sent.drops, sent.rearms), (1, 1, 1), "{sent:?}");
+    assert!(!resting_moved, "the resting arm moved");
+    for state in ExecutorState::ALL {
+        let expected = !matches!(state, ExecutorState::Squeeze | ExecutorState::Fault);
+        assert_eq!(
+            visited[state as usize], expected,
+            "{state:?} visited: {visited:?}"
+        );
+    }
+    assert_eq!(rig.state(), Some(ExecutorState::Idle));
+}
+
+/// Measured lock-step cycles of the one-hand grasp: one grasp, its drop and the re-arm.
+const ONE_HAND_CYCLES: u64 = 700;
 
 /// Measured lock-step cycles: enough for two whole grasps and the re-arms.
 const CYCLES: u64 = 1500;

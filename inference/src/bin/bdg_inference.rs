@@ -226,6 +226,28 @@ fn main() -> Result<()> {
             );
             Synthesiser::analytic(ranker)
         }
+        Synthesis::SingleHandLeft | Synthesis::SingleHandRight => {
+            let side = match config.synthesis.single_hand() {
+                Some(side) => side,
+                None => bail!("synthesis {} names no hand", config.synthesis),
+            };
+            if config.model.is_some() {
+                eprintln!(
+                    "bdg-inference: warning: synthesis {} loads no model: the checkpoint given \
+                     is not used",
+                    config.synthesis
+                );
+            }
+            eprintln!(
+                "bdg-inference: synthesis {} (the single-hand baseline): one candidate per \
+                 cloud, the {side:?} hand pinching the top edge on its own side, thumb \
+                 opposed; no model loaded, no bimanual ranking; core {}",
+                config.synthesis,
+                args.core
+                    .map_or("unpinned".to_string(), |core| core.to_string())
+            );
+            Synthesiser::single_hand(ranker, side)
+        }
     };
     let mut gate = Gate::new(config.max_status_age_ms, config.response_cycles);
 

@@ -1,11 +1,12 @@
-//! The "without DDPM" baseline's one candidate: the analytic bimanual grasp of the geometry the
-//! cloud shows (`ObjectGeometry::from_cloud`, then `analytic_grasp`: palms symmetric about the
-//! object's centre), with both hands fully open. It reads the cloud only, never the
-//! simulator's truth, and needs no checkpoint.
+//! The analytic baselines' one candidate, from the geometry the cloud shows
+//! (`ObjectGeometry::from_cloud`): "without DDPM", the analytic bimanual grasp
+//! (`analytic_grasp`: palms symmetric about the object's centre) with both hands fully open;
+//! "single hand", one hand pinching the top edge on its own side (`one_hand_grasp`). They
+//! read the cloud only, never the simulator's truth, and need no checkpoint.
 
-use bdg_model::grasp::{analytic_grasp, GraspRules, ObjectGeometry};
+use bdg_model::grasp::{analytic_grasp, one_hand_grasp, GraspRules, ObjectGeometry};
 use bdg_model::RobotModel;
-use shm_schema::{hand_rad_from_normalised, Side, DOF};
+use shm_schema::{hand_rad_from_normalised, Side, DOF, JOINT_LIMITS};
 
 use crate::clip::clip_to_joint_limits;
 use crate::model::Sample;
@@ -37,8 +38,45 @@ pub fn analytic_sample(
             geometry.profile
         )
     })?;
-    let mut joints_rad = with_hands_open(grasp.joints_rad);
-    Ok(match clip_to_joint_limits(&mut joints_rad) {
+    Ok(clipped_sample(with_hands_open(grasp.joints_rad)))
+}
+
+/// The resting arm's values in a single-hand goal: every joint at 0 moved inside its limits,
+/// the hand open. The executor in one-hand mode holds that arm where it is and never reads
+/// them; they are there so the goal passes the same limit check as any other.
+pub fn resting_goal_rad() -> [f64; DOF] {
+    let mut joints_rad = with_hands_open([0.0; DOF]);
+    for (value, limit) in joints_rad.iter_mut().zip(JOINT_LIMITS.iter()) {
+        *value = value.clamp(limit.lower_rad, limit.upper_rad);
+    }
+    joints_rad
+}
+
+/// The single-hand baseline's candidate for `points` (torso frame, m): `side`'s hand pinching
+/// the top edge on its own side, the other arm at [`resting_goal_rad`]; or why the cloud
+/// gives no geometry or no reachable pinch.
+pub fn single_hand_sample(
+    robot: &RobotModel,
+    points: &[[f32; 3]],
+    rules: &GraspRules,
+    side: Side,
+) -> Result<Sample, String> {
+    let geometry = ObjectGeometry::from_cloud(points)
+        .map_err(|error| format!("no object geometry in the cloud: {error}"))?;
+    let grasp =
+        one_hand_grasp(robot, &geometry, rules, side, &resting_goal_rad()).map_err(|error| {
+            format!(
+                "no {side:?}-hand pinch of the {} seen: {error}",
+                geometry.profile.name()
+            )
+        })?;
+    Ok(clipped_sample(grasp.joints_rad))
+}
+
+/// A baseline's goal as a sample: clipped to the joint limits like a network's (a non-finite
+/// value leaves it invalid, never clipped into a pose).
+fn clipped_sample(mut joints_rad: [f64; DOF]) -> Sample {
+    match clip_to_joint_limits(&mut joints_rad) {
         Ok(clipped) => Sample {
             joints_rad,
             clipped,
@@ -49,5 +87,5 @@ pub fn analytic_sample(
             clipped: 0,
             invalid: Some(error.to_string()),
         },
-    })
+    }
 }

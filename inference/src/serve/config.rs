@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
-use shm_schema::MAX_GRASPS;
+use shm_schema::{Side, MAX_GRASPS};
 
 use crate::error::InferenceError;
 use crate::model::Sampler;
@@ -24,6 +24,15 @@ pub enum Synthesis {
     /// (`bdg_model::grasp::analytic_grasp` on `ObjectGeometry::from_cloud`, palms symmetric
     /// about its centre) with both hands fully open. No checkpoint is loaded.
     Analytic,
+    /// The single-hand baseline with the left hand: one candidate, the left hand pinching the
+    /// cloud's top edge on its own side, thumb opposing the fingers
+    /// (`bdg_model::grasp::one_hand_grasp`), for an executor with `hands = "left"`. No
+    /// checkpoint, and not the bimanual ranking (it scores two palms facing each other).
+    #[serde(rename = "single_hand_left")]
+    SingleHandLeft,
+    /// The same with the right hand (`hands = "right"`).
+    #[serde(rename = "single_hand_right")]
+    SingleHandRight,
 }
 
 impl Synthesis {
@@ -32,6 +41,22 @@ impl Synthesis {
         match self {
             Synthesis::Ddpm => "ddpm",
             Synthesis::Analytic => "analytic",
+            Synthesis::SingleHandLeft => "single_hand_left",
+            Synthesis::SingleHandRight => "single_hand_right",
+        }
+    }
+
+    /// Whether it samples the learned model (the others load no checkpoint).
+    pub const fn needs_model(self) -> bool {
+        matches!(self, Synthesis::Ddpm)
+    }
+
+    /// The one hand a single-hand synthesis grasps with (None: both).
+    pub const fn single_hand(self) -> Option<Side> {
+        match self {
+            Synthesis::SingleHandLeft => Some(Side::Left),
+            Synthesis::SingleHandRight => Some(Side::Right),
+            Synthesis::Ddpm | Synthesis::Analytic => None,
         }
     }
 }
@@ -49,9 +74,12 @@ impl FromStr for Synthesis {
         match text {
             "ddpm" => Ok(Synthesis::Ddpm),
             "analytic" => Ok(Synthesis::Analytic),
+            "single_hand_left" => Ok(Synthesis::SingleHandLeft),
+            "single_hand_right" => Ok(Synthesis::SingleHandRight),
             other => Err(InferenceError::Config(format!(
-                "synthesis = \"{other}\" is neither \"ddpm\" (the learned model) nor \"analytic\" \
-                 (the model-free baseline)"
+                "synthesis = \"{other}\" is none of \"ddpm\" (the learned model), \"analytic\" \
+                 (the model-free baseline), \"single_hand_left\" or \"single_hand_right\" (the \
+                 single-hand baseline)"
             ))),
         }
     }
@@ -185,7 +213,16 @@ mod tests {
         let text = toml::to_string(&read).expect("writes");
         assert!(text.contains("synthesis = \"analytic\""), "{text}");
         assert!(toml::from_str::<ServeConfig>("synthesis = \"ddim\"\n").is_err());
-        for synthesis in [Synthesis::Ddpm, Synthesis::Analytic] {
+        let read: ServeConfig =
+            toml::from_str("synthesis = \"single_hand_right\"\n").expect("parses");
+        assert_eq!(read.synthesis.single_hand(), Some(Side::Right));
+        assert!(!read.synthesis.needs_model());
+        for synthesis in [
+            Synthesis::Ddpm,
+            Synthesis::Analytic,
+            Synthesis::SingleHandLeft,
+            Synthesis::SingleHandRight,
+        ] {
             assert_eq!(
                 synthesis.name().parse::<Synthesis>().expect("parses"),
                 synthesis

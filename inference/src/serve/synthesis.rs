@@ -8,10 +8,10 @@ use bdg_model::grasp::GraspRules;
 use rand_chacha::ChaCha8Rng;
 use shm_schema::{
     grasp_flags, validate_goal, CloudStatus, GraspCandidate, GraspSet, GraspSetReason, Header,
-    ObjectCloud, DOF, MAX_CLOUD_POINTS, MAX_GRASPS,
+    ObjectCloud, Side, DOF, MAX_CLOUD_POINTS, MAX_GRASPS,
 };
 
-use super::analytic::analytic_sample;
+use super::analytic::{analytic_sample, single_hand_sample};
 use crate::model::{GraspModel, Sample, Sampler, MIN_CLOUD_POINTS};
 use crate::rank::Ranker;
 
@@ -103,6 +103,8 @@ enum Method {
     },
     /// The model-free baseline: one analytic grasp of the cloud's geometry, hands open.
     Analytic { rules: GraspRules },
+    /// The single-hand baseline: one pinch of the cloud's top edge by `side`'s hand.
+    SingleHand { rules: GraspRules, side: Side },
 }
 
 /// The synthesis (the network, or the analytic baseline) and the ranking its candidates go
@@ -126,6 +128,9 @@ impl std::fmt::Debug for Synthesiser<'_> {
                 .field("sampler", sampler)
                 .field("candidates", candidates),
             Method::Analytic { rules } => out.field("analytic", rules),
+            Method::SingleHand { rules, side } => {
+                out.field("single_hand", side).field("rules", rules)
+            }
         };
         out.finish_non_exhaustive()
     }
@@ -160,6 +165,20 @@ impl<'a> Synthesiser<'a> {
         Synthesiser {
             method: Method::Analytic {
                 rules: ranker.config().grasp_rules(),
+            },
+            ranker,
+        }
+    }
+
+    /// The single-hand baseline: for each cloud one candidate, `side`'s hand pinching the top
+    /// edge on its own side with the ranking's executor rules, published without the
+    /// bimanual ranking (which scores two palms facing each other) but through the same goal
+    /// check. No model.
+    pub fn single_hand(ranker: Ranker<'a>, side: Side) -> Self {
+        Synthesiser {
+            method: Method::SingleHand {
+                rules: ranker.config().grasp_rules(),
+                side,
             },
             ranker,
         }
@@ -200,6 +219,17 @@ impl<'a> Synthesiser<'a> {
             Method::Analytic { rules } => {
                 analytic_sample(self.ranker.robot(), points, rules).map(|sample| vec![sample])
             }
+            Method::SingleHand { rules, side } => {
+                let sample = single_hand_sample(self.ranker.robot(), points, rules, *side);
+                let sample_time = started.elapsed();
+                return match sample {
+                    Ok(sample) => Self::offer_unranked(sample, sample_time),
+                    Err(error) => Answer {
+                        sample_time,
+                        ..Answer::flagged(GraspSetReason::SynthesisFailed, error)
+                    },
+                };
+            }
         };
         let sample_time = started.elapsed();
         match samples {
@@ -208,6 +238,39 @@ impl<'a> Synthesiser<'a> {
                 sample_time,
                 ..Answer::flagged(GraspSetReason::SynthesisFailed, error)
             },
+        }
+    }
+
+    /// A single-hand candidate as it goes out: accepted when it passes the executor's own goal
+    /// check (finite, inside the limits), with no score to rank it by; else flagged.
+    fn offer_unranked(sample: Sample, sample_time: Duration) -> Answer {
+        let why = match (&sample.invalid, validate_goal(&sample.joints_rad)) {
+            (Some(why), _) => Some(why.clone()),
+            (None, Err(error)) => Some(error.to_string()),
+            (None, Ok(())) => None,
+        };
+        if let Some(why) = why {
+            return Answer {
+                sampled: 1,
+                sample_time,
+                ..Answer::flagged(
+                    GraspSetReason::NonFiniteOutput,
+                    format!("the single-hand goal is invalid: {why}"),
+                )
+            };
+        }
+        Answer {
+            flagged: None,
+            offered: vec![Offered {
+                joints_rad: sample.joints_rad,
+                score: 0.0,
+                valid: true,
+                clipped: sample.clipped > 0,
+                rejection: None,
+            }],
+            sampled: 1,
+            sample_time,
+            rank_time: Duration::ZERO,
         }
     }
 

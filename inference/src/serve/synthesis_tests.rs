@@ -318,3 +318,84 @@ fn the_analytic_baseline_flags_small_non_finite_flat_and_unreachable_clouds() {
         assert_flagged_as(&mut synthesiser, cloud, reason, words);
     }
 }
+
+/// A 16 cm-rim, 26 cm bucket at (0.46, 0.05) as the head camera sees it: the outer wall facing
+/// the camera, the inner wall beyond, the rim all round, as a cloud message.
+fn bucket_cloud(seq: u64) -> Box<ObjectCloud> {
+    let mut cloud = Box::new(ObjectCloud::zeroed());
+    cloud.header.seq = seq;
+    cloud.status = CloudStatus::Valid as u32;
+    let (cx, cy, top_r, bottom_r, height) = (0.46f64, 0.05f64, 0.16f64, 0.13f64, 0.26f64);
+    let mut n = 0;
+    for i in 0..72 {
+        let azimuth = std::f64::consts::TAU * i as f64 / 72.0;
+        let (sin, cos) = azimuth.sin_cos();
+        let mut push = |r: f64, z: f64| {
+            cloud.points_in_torso[n] = [(cx + r * cos) as f32, (cy + r * sin) as f32, z as f32];
+            n += 1;
+        };
+        for j in 0..=20 {
+            let z = height * j as f64 / 20.0;
+            let r = bottom_r + (top_r - bottom_r) * z / height;
+            if cos < -0.2 {
+                push(r, z);
+            } else if z > 0.3 * height {
+                push(r - 0.008, z);
+            }
+        }
+        push(top_r - 0.004, height);
+    }
+    cloud.count = n as u32;
+    cloud
+}
+
+#[test]
+fn the_single_hand_baseline_answers_a_bucket_cloud_with_one_right_hand_pinch_and_the_left_at_rest()
+{
+    let robot = RobotModel::own().expect("robot");
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let mut synthesiser = Synthesiser::single_hand(ranker, Side::Right);
+    assert!(!synthesiser.has_model());
+    let cloud = bucket_cloud(5);
+    let answer = synthesiser.answer(&cloud);
+    assert_eq!(answer.flagged, None, "{answer:#?}");
+    assert_eq!((answer.sampled, answer.offered.len()), (1, 1));
+    let set = filled(&answer, 5);
+    shm_schema::validate_grasp_set(&set).expect("the executor would take it");
+    assert_ne!(set.candidates[0].flags & grasp_flags::VALID, 0);
+    let goal = set.candidates[0].joints_rad;
+    let rest = super::super::analytic::resting_goal_rad();
+    assert_eq!(goal[Side::Left.arm()], rest[Side::Left.arm()]);
+    assert_eq!(goal[Side::Left.hand()], rest[Side::Left.hand()]);
+    // The right palm faces down over the right-hand side of the rim.
+    let q = bdg_model::arm_q(Side::Right, &goal);
+    let palm = robot.arm(Side::Right).palm_pose(&q);
+    let normal = palm.rotation * Vector3::z();
+    assert!(normal.z < -0.7, "normal {normal:?}");
+    assert!(palm.translation.z > 0.26, "{:?}", palm.translation);
+    assert!(palm.translation.y < 0.05, "{:?}", palm.translation);
+    // The thumb turned across (the rotation at its closed end), the fingers open.
+    let hand = &goal[Side::Right.hand()];
+    assert_eq!(
+        hand[5],
+        shm_schema::JOINT_LIMITS[Side::Right.hand().end - 1].upper_rad
+    );
+    assert!(hand[..5].iter().all(|q| *q == 0.0), "{hand:?}");
+}
+
+#[test]
+fn the_single_hand_baseline_flags_a_cloud_it_cannot_pinch_with_why() {
+    let robot = RobotModel::own().expect("robot");
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let mut synthesiser = Synthesiser::single_hand(ranker, Side::Right);
+    let mut cloud = bucket_cloud(6);
+    // The same bucket 1.2 m further out: beyond the arm.
+    for point in &mut cloud.points_in_torso[..cloud.count as usize] {
+        point[0] += 1.2;
+    }
+    let answer = synthesiser.answer(&cloud);
+    let (reason, detail) = answer.flagged.clone().expect("flagged");
+    assert_eq!(reason, GraspSetReason::SynthesisFailed);
+    assert!(detail.contains("Right-hand pinch"), "{detail}");
+    assert!(answer.offered.is_empty());
+}

@@ -3,7 +3,63 @@
 use bdg_model::grasp::GraspRules;
 use serde::{Deserialize, Serialize};
 
+use shm_schema::Side;
+
 use super::slip::MAX_WINDOW_CYCLES;
+
+/// Which hands grasp. Both is the system; one is the single-hand baseline: that arm alone
+/// approaches, closes its fingers (thumb opposing them) and lifts, while the other arm and hand
+/// are held where they started. There is then no squeeze (it presses two palms together) and
+/// no slip recovery (it re-squeezes), and the load is checked by its weight alone (the grip
+/// evidence is two palms held apart).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HandsInUse {
+    /// Both arms and hands.
+    #[default]
+    Both,
+    /// The left arm and hand only.
+    Left,
+    /// The right arm and hand only.
+    Right,
+}
+
+impl HandsInUse {
+    /// The name in the TOML.
+    pub const fn name(self) -> &'static str {
+        match self {
+            HandsInUse::Both => "both",
+            HandsInUse::Left => "left",
+            HandsInUse::Right => "right",
+        }
+    }
+
+    /// Whether `side` takes part in the grasp.
+    pub fn grasps_with(self, side: Side) -> bool {
+        match self {
+            HandsInUse::Both => true,
+            HandsInUse::Left => side == Side::Left,
+            HandsInUse::Right => side == Side::Right,
+        }
+    }
+
+    /// The side held at rest, if one is.
+    pub fn resting(self) -> Option<Side> {
+        match self {
+            HandsInUse::Both => None,
+            HandsInUse::Left => Some(Side::Right),
+            HandsInUse::Right => Some(Side::Left),
+        }
+    }
+
+    /// The one grasping side, if only one grasps.
+    pub fn single(self) -> Option<Side> {
+        self.resting().map(|resting| match resting {
+            Side::Left => Side::Right,
+            Side::Right => Side::Left,
+        })
+    }
+}
 
 /// Which stages run. Switching one off is how the ablations are run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
@@ -151,6 +207,8 @@ pub struct ExecutorConfig {
     pub stage_timeout_s: f64,
     /// Which stages run.
     pub stages: StageSwitches,
+    /// Which hands grasp (`both`, or `left` / `right` for the single-hand baseline).
+    pub hands: HandsInUse,
 }
 
 impl Default for ExecutorConfig {
@@ -201,6 +259,7 @@ impl Default for ExecutorConfig {
             differential_ik_damping: 0.02,
             stage_timeout_s: 20.0,
             stages: StageSwitches::default(),
+            hands: HandsInUse::Both,
         }
     }
 }
@@ -351,6 +410,23 @@ impl ExecutorConfig {
                 expected: "below force_ceiling_n, or a recovery would fault on the ceiling",
             });
         }
+        if self.hands != HandsInUse::Both {
+            // What presses two palms together has nothing to press with one hand.
+            for (name, on) in [
+                ("stages.squeeze", self.stages.squeeze),
+                ("slip_recovery", self.slip_recovery),
+                ("lift_slip_recovery", self.lift_slip_recovery),
+            ] {
+                if on {
+                    return Err(ConfigError {
+                        name,
+                        value: 1.0,
+                        expected: "off when one hand grasps (hands = left or right): it presses \
+                                   two palms together",
+                    });
+                }
+            }
+        }
         for (name, value) in [
             ("load_lost_fraction", self.load_lost_fraction),
             ("load_relax_fraction", self.load_relax_fraction),
@@ -414,6 +490,35 @@ mod tests {
             ..ExecutorConfig::default()
         };
         assert_eq!(config.validate().expect_err("negative").name, "hold_s");
+    }
+
+    #[test]
+    fn one_hand_refuses_what_needs_two_palms_and_reads_from_toml() {
+        let one_hand = ExecutorConfig {
+            hands: HandsInUse::Right,
+            ..ExecutorConfig::default()
+        };
+        let error = one_hand.validate().expect_err("squeeze with one hand");
+        assert_eq!(error.name, "stages.squeeze");
+        let mut one_hand = one_hand;
+        one_hand.stages.squeeze = false;
+        assert_eq!(
+            one_hand.validate().expect_err("recovery").name,
+            "slip_recovery"
+        );
+        one_hand.slip_recovery = false;
+        assert_eq!(one_hand.validate(), Ok(()));
+        one_hand.lift_slip_recovery = true;
+        assert_eq!(
+            one_hand.validate().expect_err("lift recovery").name,
+            "lift_slip_recovery"
+        );
+        let read: ExecutorConfig = toml::from_str("hands = \"left\"").unwrap();
+        assert_eq!(read.hands, HandsInUse::Left);
+        assert_eq!(read.hands.resting(), Some(Side::Right));
+        assert_eq!(read.hands.single(), Some(Side::Left));
+        assert!(toml::from_str::<ExecutorConfig>("hands = \"one\"").is_err());
+        assert_eq!(ExecutorConfig::default().hands.resting(), None);
     }
 
     #[test]

@@ -21,6 +21,10 @@
 //!   27–38 % within the hold): in the hold the load must stay above `load_relax_fraction` of what
 //!   it was when the lift ended.
 //!
+//! With one hand grasping (`hands = "left"` or `"right"`, the single-hand baseline) no pair
+//! of palms is held apart: the weight, its steadiness in the hold and its loss are the whole
+//! evidence, read from the grasping arm alone.
+//!
 //! The palm pads are not evidence: on several grasps the hand base or the fingers carry the
 //! contact, and a carried basin's palms lose their pads' contact as it settles. They are
 //! reported in the status for people.
@@ -31,7 +35,7 @@
 use nalgebra::Vector3;
 use shm_schema::{Digit, Reason, ReasonCode, TAXELS_PER_HAND};
 
-use super::config::ExecutorConfig;
+use super::config::{ExecutorConfig, HandsInUse};
 
 /// Largest taxel on the palm pad of one hand (reported, not evidence: see the module doc).
 pub fn palm_contact_raw(taxels: &[u16; TAXELS_PER_HAND]) -> u16 {
@@ -137,7 +141,9 @@ impl LoadMonitor {
         let reason =
             |code, value, limit| Some(Reason::new(code, Reason::NO_JOINT, value, limit, cycle));
         let grip = evidence.held_apart_m;
-        if grip.is_nan() || grip < config.load_min_held_apart_m {
+        // One hand holds no two palms apart: its load is judged by the weight alone.
+        let grip_is_evidence = config.hands == HandsInUse::Both;
+        if grip_is_evidence && (grip.is_nan() || grip < config.load_min_held_apart_m) {
             let code = if self.confirmed {
                 ReasonCode::LostLoad
             } else {
@@ -148,7 +154,7 @@ impl LoadMonitor {
         let load = evidence.load_n;
         if !self.confirmed {
             let kept_m = config.load_grip_kept_fraction * evidence.held_apart_at_lift_m;
-            if grip < kept_m {
+            if grip_is_evidence && grip < kept_m {
                 return reason(ReasonCode::NoLoadSlid, grip, kept_m);
             }
             if load.is_nan() || load < config.load_min_n {

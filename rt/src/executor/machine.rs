@@ -473,7 +473,12 @@ impl Executor {
         match state {
             ExecutorState::HandPreshape => self.begin_preshape(),
             ExecutorState::Squeeze => self.begin_squeeze(),
-            ExecutorState::FingerClose => self.finger_done = [[false; 5]; 2],
+            ExecutorState::FingerClose => {
+                self.finger_done = [[false; 5]; 2];
+                if let Some(resting) = self.config.hands.resting() {
+                    self.finger_done[resting.index()] = [true; 5];
+                }
+            }
             ExecutorState::Lift => self.begin_lift(),
             ExecutorState::Hold => self.slip.restart(),
             ExecutorState::Idle => {

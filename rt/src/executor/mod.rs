@@ -18,7 +18,7 @@ mod safety;
 pub mod slip;
 mod stages;
 
-pub use config::{ConfigError, ExecutorConfig, StageSwitches};
+pub use config::{ConfigError, ExecutorConfig, HandsInUse, StageSwitches};
 pub use machine::Executor;
 pub use plan::{plan_grasp, segment_duration, GraspPlan, Segment};
 pub use safety::SafetyEnvelope;

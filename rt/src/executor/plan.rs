@@ -115,7 +115,8 @@ fn solve_with(
     }
 }
 
-/// Plan the approach from `start` to the validated `goal`.
+/// Plan the approach from `start` to the validated `goal`. With one hand grasping
+/// (`ExecutorConfig::hands`) the other arm and hand stay at `start` in every segment.
 pub fn plan_grasp(
     arms: &[ArmChain; 2],
     limits: &[JointLimit; DOF],
@@ -124,14 +125,27 @@ pub fn plan_grasp(
     goal_rad: &[f64; DOF],
     cycle: u64,
 ) -> Result<GraspPlan, Reason> {
+    // One hand grasping: the resting arm and hand keep where they start, whatever the goal
+    // says for them.
+    let mut goal_rad = *goal_rad;
+    if let Some(resting) = config.hands.resting() {
+        goal_rad[resting.arm()].copy_from_slice(&start_rad[resting.arm()]);
+        goal_rad[resting.hand()].copy_from_slice(&start_rad[resting.hand()]);
+    }
     // During the approach the fingers stay open and the thumbs already turn to the goal.
-    let open_hands = with_fingers_open(goal_rad);
+    let mut open_hands = with_fingers_open(&goal_rad);
+    if let Some(resting) = config.hands.resting() {
+        open_hands[resting.hand()].copy_from_slice(&start_rad[resting.hand()]);
+    }
     let mut q2 = open_hands;
     let mut q1 = open_hands;
     if config.stages.approach {
         for arm in arms {
             let side = arm.side();
-            let goal_arm = arm_q(side, goal_rad);
+            if !config.hands.grasps_with(side) {
+                continue;
+            }
+            let goal_arm = arm_q(side, &goal_rad);
             let pregrasp = arm.pregrasp_pose(&goal_arm, config.pregrasp_backoff_m);
             let q2_arm = solve(arm, &pregrasp, &goal_arm, cycle)?;
             // q1: the arms lifted laterally — the rest pose with the shoulders abducted —
@@ -175,6 +189,6 @@ pub fn plan_grasp(
         approach,
         approach_segments: if config.stages.approach { 2 } else { 0 },
         insert,
-        goal_rad: *goal_rad,
+        goal_rad,
     })
 }

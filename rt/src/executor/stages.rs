@@ -261,6 +261,9 @@ impl Executor {
             (self.lifted_m + self.config.lift_speed_mps * self.config.period_s).min(height);
         let mut worst_error_m: f64 = 0.0;
         for side in Side::BOTH {
+            if !self.config.hands.grasps_with(side) {
+                continue;
+            }
             let reference = self.lift[side.index()];
             let target = reference.start_in_torso
                 + self.lifted_m * Vector3::z()
@@ -347,11 +350,15 @@ impl Executor {
         motion_m < self.config.squeeze_still_motion_m
     }
 
-    /// Vertical load on both palms from the measured joint torques, N (NaN when the arm
-    /// statics cannot be solved, which never counts as a load).
+    /// Vertical load on the grasping palms from the measured joint torques, N (NaN when the
+    /// arm statics cannot be solved, which never counts as a load). A resting arm carries
+    /// nothing and is not read.
     fn measure_load_n(&self) -> f64 {
         let mut forces = [Vector3::zeros(); 2];
         for side in Side::BOTH {
+            if !self.config.hands.grasps_with(side) {
+                continue;
+            }
             let q = arm_q(side, &self.measured_rad);
             let torque = arm_q(side, &self.measured_effort_nm);
             match self.arms[side.index()].palm_wrench_from_torques(&q, &torque) {

@@ -173,6 +173,9 @@ impl StackConfig {
             .validate()
             .map_err(|error| anyhow!("config {name}: [inference] {error}"))?;
         config
+            .check_hands()
+            .map_err(|error| anyhow!("config {name}: {error:#}"))?;
+        config
             .check_priorities()
             .map_err(|error| anyhow!("config {name}: {error:#}"))?;
         config
@@ -180,6 +183,23 @@ impl StackConfig {
             .validate()
             .map_err(|error| anyhow!("config {name}: {error:#}"))?;
         Ok(config)
+    }
+
+    /// One hand grasping is one setting of two processes: the executor's `hands` and the
+    /// synthesis that makes one hand's goals. Either without the other is refused — the
+    /// executor would drop half of a bimanual goal, or run a one-hand goal with both arms.
+    pub fn check_hands(&self) -> Result<()> {
+        let executor = self.executor.hands.single();
+        let synthesis = self.inference.synthesis.single_hand();
+        anyhow::ensure!(
+            executor == synthesis,
+            "[executor] hands = \"{}\" and [inference] synthesis = \"{}\" disagree: one hand \
+             grasps only with hands = \"left\" / \"right\" and synthesis = \
+             \"single_hand_left\" / \"single_hand_right\" together",
+            self.executor.hands.name(),
+            self.inference.synthesis
+        );
+        Ok(())
     }
 
     /// The simulated robot runs below the executor: a SCHED_FIFO simulator at or above bdg-rt's
@@ -340,6 +360,30 @@ fn locate(text: &str, span: Range<usize>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn one_hand_needs_the_executor_and_the_synthesis_to_agree() {
+        let shipped = "[executor]\nhands = \"right\"\nslip_recovery = false\n\
+                       [executor.stages]\nsqueeze = false\n";
+        let error = StackConfig::parse_named(shipped, "t.toml").expect_err("no one-hand synthesis");
+        let text = format!("{error:#}");
+        assert!(
+            text.contains("t.toml") && text.contains("single_hand_right"),
+            "{text}"
+        );
+        let agreed = format!("{shipped}[inference]\nsynthesis = \"single_hand_right\"\n");
+        let config = StackConfig::parse_named(&agreed, "t.toml").expect("agrees");
+        assert_eq!(config.executor.hands, bdg_rt::executor::HandsInUse::Right);
+        // The written [inference] table carries the synthesis to bdg-inference.
+        assert!(config
+            .inference_toml()
+            .expect("toml")
+            .contains("single_hand_right"));
+        let wrong_hand = format!("{shipped}[inference]\nsynthesis = \"single_hand_left\"\n");
+        assert!(StackConfig::parse_named(&wrong_hand, "t.toml").is_err());
+        let bimanual = "[inference]\nsynthesis = \"single_hand_left\"\n";
+        assert!(StackConfig::parse_named(bimanual, "t.toml").is_err());
+    }
 
     #[test]
     fn the_shipped_config_is_the_default_and_parses() {

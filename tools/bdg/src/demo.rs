@@ -182,7 +182,10 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
             path.display()
         );
     } else if !args.scripted {
-        println!("bdg demo: the grasp comes from bdg-inference, synthesis analytic (no DDPM)");
+        println!(
+            "bdg demo: the grasp comes from bdg-inference, synthesis {} (no DDPM)",
+            config.inference.synthesis
+        );
     }
     let start_timeout = Duration::from_secs_f64(args.wall_timeout_s.max(1.0));
     match &modbus {

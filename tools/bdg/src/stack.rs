@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use bdg_inference::serve::Synthesis;
 
 use crate::config::StackConfig;
 
@@ -196,19 +195,20 @@ pub(crate) fn pipeline(
     }
 }
 
-/// The checkpoint bdg-inference needs for `config`'s synthesis: none for the analytic
-/// baseline (which loads no model; an explicit one is refused rather than silently unused),
+/// The checkpoint bdg-inference needs for `config`'s synthesis: none for the analytic and
+/// single-hand baselines (which load no model; an explicit one is refused rather than silently unused),
 /// else [`checked_model`]'s.
 pub fn learned_model(explicit: Option<&Path>, config: &StackConfig) -> Result<Option<PathBuf>> {
-    match config.inference.synthesis {
-        Synthesis::Analytic => match explicit {
-            Some(path) => anyhow::bail!(
-                "--model {}: synthesis analytic (the baseline without DDPM) uses no checkpoint",
-                path.display()
-            ),
-            None => Ok(None),
-        },
-        Synthesis::Ddpm => checked_model(explicit, config).map(Some),
+    let synthesis = config.inference.synthesis;
+    if synthesis.needs_model() {
+        return checked_model(explicit, config).map(Some);
+    }
+    match explicit {
+        Some(path) => anyhow::bail!(
+            "--model {}: synthesis {synthesis} (a baseline without DDPM) uses no checkpoint",
+            path.display()
+        ),
+        None => Ok(None),
     }
 }
 
@@ -233,6 +233,7 @@ pub fn checked_model(explicit: Option<&Path>, config: &StackConfig) -> Result<Pa
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bdg_inference::serve::Synthesis;
 
     #[test]
     fn the_analytic_synthesis_starts_bdg_inference_without_a_model_and_says_so_in_its_toml() {

@@ -39,9 +39,14 @@
 mod approach;
 mod cloud;
 mod geometry;
+mod one_hand;
 mod posture;
 
 pub use geometry::{GeometryError, ObjectGeometry, Profile};
+pub use one_hand::{
+    one_hand_grasp, opposed_thumb_preshape, pinch_pose, OneHandGrasp, EDGE_AHEAD_OF_PALM_M,
+    EDGE_TURNS_RAD, FINGER_YAWS_RAD, PALM_TILTS_RAD, PINCH_DEPTH_M,
+};
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use shm_schema::{Side, DOF, HAND_DOF};

@@ -97,17 +97,12 @@ pub(crate) fn reach(
     let mut best: Option<(f64, [f64; ARM_JOINTS])> = None;
     let mut first_error = None;
     for seed in seeds(model, side) {
-        let result = arm.ik(palm, &seed, &single).and_then(|solution| {
-            plannable(model, side, palm, &solution.q, rules).map(|q2| (solution.q, q2))
-        });
+        let result = arm
+            .ik(palm, &seed, &single)
+            .and_then(|solution| runnable(model, body, geometry, side, palm, &solution.q, rules));
         match result {
-            Ok((q, q2)) => {
-                let start = mirrored(side, &rules.approach_start_rad);
-                let margin_m = rules.approach_margin_m;
-                if !approach::approach_is_clear(model, body, side, geometry, &start, &q2, margin_m)
-                {
-                    continue;
-                }
+            Ok(None) => continue,
+            Ok(Some(q)) => {
                 let distance: f64 = q.iter().zip(&hug).map(|(a, b)| (a - b).powi(2)).sum();
                 if best.is_none_or(|(d, _)| distance < d) {
                     best = Some((distance, q));
@@ -131,6 +126,32 @@ pub(crate) fn reach(
             source: Box::new(source),
         }),
     }
+}
+
+/// `q` (`side`'s arm with its palm at `palm`) if the executor can run it: plan its pregrasp,
+/// track its squeeze and lift ([`plannable`]) and approach it clear of the object; None when
+/// the approach is blocked.
+pub(crate) fn runnable(
+    model: &RobotModel,
+    body: &ArmBody,
+    geometry: &ObjectGeometry,
+    side: Side,
+    palm: &Isometry3<f64>,
+    q: &[f64; ARM_JOINTS],
+    rules: &GraspRules,
+) -> Result<Option<[f64; ARM_JOINTS]>, IkError> {
+    let q2 = plannable(model, side, palm, q, rules)?;
+    let start = mirrored(side, &rules.approach_start_rad);
+    let clear = approach::approach_is_clear(
+        model,
+        body,
+        side,
+        geometry,
+        &start,
+        &q2,
+        rules.approach_margin_m,
+    );
+    Ok(clear.then_some(*q))
 }
 
 /// The pregrasp configuration the executor plans from `goal`, if it can: the pregrasp (the

@@ -9,7 +9,6 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use bdg_inference::serve::Synthesis;
 use bdg_model::RobotModel;
 use bdg_sim::SimWorld;
 use shm_schema::ports::open_node;
@@ -112,11 +111,12 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
     let options = StackOptions {
         prefix: &prefix,
         scripted: false,
-        // The baseline without DDPM loads no checkpoint.
-        model: match config.inference.synthesis {
-            Synthesis::Ddpm => Some(model.as_path()),
-            Synthesis::Analytic => None,
-        },
+        // The baselines without DDPM load no checkpoint.
+        model: config
+            .inference
+            .synthesis
+            .needs_model()
+            .then_some(model.as_path()),
         sampler: None,
         scene: Some(&scene_path),
         urdf: None,

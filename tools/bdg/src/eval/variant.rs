@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use bdg_inference::serve::Synthesis;
+use bdg_rt::executor::HandsInUse;
 use bdg_sim::SceneConfig;
 
 use crate::config::StackConfig;
@@ -53,6 +54,8 @@ pub struct Variant {
     /// Another checkpoint shipped beside the default one (a file name in `inference/models/`)
     /// instead of the evaluation's model.
     pub model_file: Option<&'static str>,
+    /// Which hands the executor grasps with instead of `[executor] hands`.
+    pub hands: Option<HandsInUse>,
     /// The cloud is the object's whole surface, published by the evaluator in perception's
     /// place (an oracle: what no single camera view gives).
     pub full_observation: bool,
@@ -70,6 +73,7 @@ const fn variant(name: &'static str, about: &'static str) -> Variant {
         candidates: None,
         synthesis: None,
         model_file: None,
+        hands: None,
         full_observation: false,
         perturbation: Perturbation::NONE,
     }
@@ -115,6 +119,15 @@ pub const VARIANTS: &[Variant] = &[
         ..variant(
             "no_ddpm",
             "without DDPM: palms symmetric about the cloud's centroid, hands open (analytic, from the cloud only)",
+        )
+    },
+    Variant {
+        synthesis: Some(Synthesis::SingleHandRight),
+        hands: Some(HandsInUse::Right),
+        stages_off: &["squeeze", "slip_recovery"],
+        ..variant(
+            "single_hand",
+            "single-hand baseline: the right hand pinches the top edge on its own side, thumb opposing the fingers, the left arm at rest; weight-only load check (from the cloud only)",
         )
     },
     Variant {
@@ -242,12 +255,16 @@ impl Variant {
         if let Some(synthesis) = self.synthesis {
             config.inference.synthesis = synthesis;
         }
+        if let Some(hands) = self.hands {
+            config.executor.hands = hands;
+        }
         config.inference.seed = seed;
         if self.full_observation {
             // The cloud comes from the evaluator: no perception inside bdg-inference either.
             config.launch.inference_with_perception = false;
         }
         config.executor.validate()?;
+        config.check_hands()?;
         Ok(())
     }
 
@@ -316,6 +333,16 @@ mod tests {
             .apply_to_config(&mut config, 7)
             .unwrap();
         assert_eq!(config.inference.synthesis, Synthesis::Analytic);
+        assert_eq!(config.executor.hands, HandsInUse::Both);
+        let mut config = base.clone();
+        by_name("single_hand")
+            .unwrap()
+            .apply_to_config(&mut config, 7)
+            .unwrap();
+        assert_eq!(config.inference.synthesis, Synthesis::SingleHandRight);
+        assert_eq!(config.executor.hands, HandsInUse::Right);
+        assert!(!config.executor.stages.squeeze && !config.executor.slip_recovery);
+        assert!(config.executor.stages.finger_close && config.executor.stages.lift);
         let default_model = Path::new("/models/mine.safetensors");
         assert_eq!(by_name("full").unwrap().model(default_model), default_model);
         let other = by_name("paper_size_model").unwrap().model(default_model);
