@@ -15,10 +15,12 @@ use std::ops::Range;
 use std::path::Path;
 
 use anyhow::{anyhow, Context, Result};
+use bdg_inference::serve::Synthesis;
 use bdg_rt::driver::RtConfig;
-use bdg_rt::executor::ExecutorConfig;
+use bdg_rt::executor::{ExecutorConfig, HandsInUse};
 use bdg_sim::{SceneConfig, SimError};
 use serde::{Deserialize, Serialize};
+use shm_schema::Side;
 
 /// `config/bdg.toml` as shipped, the configuration when no `--config` is given.
 pub const SHIPPED_CONFIG_TOML: &str = include_str!("../../../config/bdg.toml");
@@ -185,6 +187,21 @@ impl StackConfig {
         Ok(config)
     }
 
+    /// The single-hand baseline with `side`'s hand (`bdg demo --single-hand`, the eval's
+    /// `single_hand` variant): the executor grasps with that hand alone, without the squeeze and
+    /// the slip recoveries (they press two palms together), and bdg-inference makes that hand's
+    /// pinch.
+    pub fn use_single_hand(&mut self, side: Side) {
+        let executor = &mut self.executor;
+        (executor.hands, self.inference.synthesis) = match side {
+            Side::Left => (HandsInUse::Left, Synthesis::SingleHandLeft),
+            Side::Right => (HandsInUse::Right, Synthesis::SingleHandRight),
+        };
+        executor.stages.squeeze = false;
+        executor.slip_recovery = false;
+        executor.lift_slip_recovery = false;
+    }
+
     /// One hand grasping is one setting of two processes: the executor's `hands` and the
     /// synthesis that makes one hand's goals. Either without the other is refused — the
     /// executor would drop half of a bimanual goal, or run a one-hand goal with both arms.
@@ -195,7 +212,8 @@ impl StackConfig {
             executor == synthesis,
             "[executor] hands = \"{}\" and [inference] synthesis = \"{}\" disagree: one hand \
              grasps only with hands = \"left\" / \"right\" and synthesis = \
-             \"single_hand_left\" / \"single_hand_right\" together",
+             \"single_hand_left\" / \"single_hand_right\" together (`bdg demo --single-hand \
+             right` sets both)",
             self.executor.hands.name(),
             self.inference.synthesis
         );
@@ -379,6 +397,17 @@ mod tests {
             .inference_toml()
             .expect("toml")
             .contains("single_hand_right"));
+        // The one switch sets what the file above sets by hand, and passes the same checks.
+        let (mut switched, _) = StackConfig::load(None).expect("shipped");
+        switched.use_single_hand(Side::Right);
+        switched.executor.validate().expect("valid executor");
+        switched.check_hands().expect("agrees");
+        assert_eq!(switched.executor.hands, config.executor.hands);
+        assert_eq!(switched.executor.stages, config.executor.stages);
+        assert_eq!(switched.inference.synthesis, config.inference.synthesis);
+        switched.use_single_hand(Side::Left);
+        assert_eq!(switched.executor.hands, HandsInUse::Left);
+        switched.check_hands().expect("agrees");
         let wrong_hand = format!("{shipped}[inference]\nsynthesis = \"single_hand_left\"\n");
         assert!(StackConfig::parse_named(&wrong_hand, "t.toml").is_err());
         let bimanual = "[inference]\nsynthesis = \"single_hand_left\"\n";

@@ -72,7 +72,11 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
     if let Some(synthesis) = args.synthesis {
         config.inference.synthesis = synthesis;
     }
+    if let Some(side) = args.single_hand {
+        config.use_single_hand(side.side());
+    }
     config.executor.validate()?;
+    config.check_hands()?;
     if let Some(scene) = &args.scene {
         check_scene(scene)?;
     }

@@ -79,6 +79,25 @@ enum Commands {
     Operator(operator::OperatorArgs),
 }
 
+/// A hand, on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum HandArg {
+    /// The left hand.
+    Left,
+    /// The right hand.
+    Right,
+}
+
+impl HandArg {
+    /// The side it names.
+    pub fn side(self) -> shm_schema::Side {
+        match self {
+            HandArg::Left => shm_schema::Side::Left,
+            HandArg::Right => shm_schema::Side::Right,
+        }
+    }
+}
+
 /// Options of `bdg demo`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct DemoArgs {
@@ -98,6 +117,11 @@ pub struct DemoArgs {
     /// DDPM, from the camera's cloud alone, no checkpoint); sets `[inference] synthesis`.
     #[arg(long, value_name = "ddpm|analytic", conflicts_with = "scripted")]
     pub synthesis: Option<bdg_inference::serve::Synthesis>,
+    /// The single-hand baseline: that hand alone pinches the top edge of the object the camera
+    /// sees, thumb opposing the fingers, the other arm at rest; no squeeze, no slip recovery,
+    /// the load checked by its weight (sets `[executor] hands` and `[inference] synthesis`).
+    #[arg(long, value_enum, conflicts_with_all = ["scripted", "synthesis"])]
+    pub single_hand: Option<HandArg>,
     /// Stack configuration (launch, rt, executor and perception sections); default: the
     /// repository's config/bdg.toml as shipped, built into bdg (no working directory needed).
     #[arg(long)]

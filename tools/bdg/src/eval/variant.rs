@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use bdg_inference::serve::Synthesis;
-use bdg_rt::executor::HandsInUse;
 use bdg_sim::SceneConfig;
+use shm_schema::Side;
 
 use crate::config::StackConfig;
 
@@ -54,8 +54,8 @@ pub struct Variant {
     /// Another checkpoint shipped beside the default one (a file name in `inference/models/`)
     /// instead of the evaluation's model.
     pub model_file: Option<&'static str>,
-    /// Which hands the executor grasps with instead of `[executor] hands`.
-    pub hands: Option<HandsInUse>,
+    /// The single-hand baseline with this hand ([`StackConfig::use_single_hand`]).
+    pub single_hand: Option<Side>,
     /// The cloud is the object's whole surface, published by the evaluator in perception's
     /// place (an oracle: what no single camera view gives).
     pub full_observation: bool,
@@ -73,7 +73,7 @@ const fn variant(name: &'static str, about: &'static str) -> Variant {
         candidates: None,
         synthesis: None,
         model_file: None,
-        hands: None,
+        single_hand: None,
         full_observation: false,
         perturbation: Perturbation::NONE,
     }
@@ -122,9 +122,7 @@ pub const VARIANTS: &[Variant] = &[
         )
     },
     Variant {
-        synthesis: Some(Synthesis::SingleHandRight),
-        hands: Some(HandsInUse::Right),
-        stages_off: &["squeeze", "slip_recovery"],
+        single_hand: Some(Side::Right),
         ..variant(
             "single_hand",
             "single-hand baseline: the right hand pinches the top edge on its own side, thumb opposing the fingers, the left arm at rest; weight-only load check (from the cloud only)",
@@ -255,8 +253,8 @@ impl Variant {
         if let Some(synthesis) = self.synthesis {
             config.inference.synthesis = synthesis;
         }
-        if let Some(hands) = self.hands {
-            config.executor.hands = hands;
+        if let Some(side) = self.single_hand {
+            config.use_single_hand(side);
         }
         config.inference.seed = seed;
         if self.full_observation {
@@ -333,14 +331,14 @@ mod tests {
             .apply_to_config(&mut config, 7)
             .unwrap();
         assert_eq!(config.inference.synthesis, Synthesis::Analytic);
-        assert_eq!(config.executor.hands, HandsInUse::Both);
+        assert_eq!(config.executor.hands, bdg_rt::executor::HandsInUse::Both);
         let mut config = base.clone();
         by_name("single_hand")
             .unwrap()
             .apply_to_config(&mut config, 7)
             .unwrap();
         assert_eq!(config.inference.synthesis, Synthesis::SingleHandRight);
-        assert_eq!(config.executor.hands, HandsInUse::Right);
+        assert_eq!(config.executor.hands, bdg_rt::executor::HandsInUse::Right);
         assert!(!config.executor.stages.squeeze && !config.executor.slip_recovery);
         assert!(config.executor.stages.finger_close && config.executor.stages.lift);
         let default_model = Path::new("/models/mine.safetensors");
