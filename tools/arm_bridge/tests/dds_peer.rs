@@ -406,7 +406,22 @@ fn a_silent_peer_or_a_bad_crc_withholds_joint_state() {
 
     peer.send("stop");
     bridge.wait_for_line("JointState withheld (stale)", SOON);
-    stack.latest_joint_state();
+    // That line can come from a hiccup just before the peer stops (CI saw one: "LowState 20 ms
+    // old, HandState 57 ms old", the LowState still flowing and JointState published again
+    // after it). So the silence is taken once a whole window passes without a JointState; a
+    // bridge that kept publishing never gets there.
+    let until = Instant::now() + SOON;
+    loop {
+        stack.latest_joint_state();
+        stack.run_for(&arms, ExecutorState::Idle, true, Duration::from_millis(100));
+        if stack.latest_joint_state().is_none() {
+            break;
+        }
+        assert!(
+            Instant::now() < until,
+            "JointState kept coming after the peer stopped"
+        );
+    }
     stack.run_for(&arms, ExecutorState::Idle, true, Duration::from_millis(300));
     assert!(
         stack.latest_joint_state().is_none(),
