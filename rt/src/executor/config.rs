@@ -54,10 +54,11 @@ impl HandsInUse {
 
     /// The one grasping side, if only one grasps.
     pub fn single(self) -> Option<Side> {
-        self.resting().map(|resting| match resting {
-            Side::Left => Side::Right,
-            Side::Right => Side::Left,
-        })
+        match self {
+            HandsInUse::Both => None,
+            HandsInUse::Left => Some(Side::Left),
+            HandsInUse::Right => Some(Side::Right),
+        }
     }
 }
 

@@ -113,9 +113,15 @@ pub struct DemoArgs {
     /// The learned pipeline's sampler: ddim-S or ddpm (default: `[inference] sampler`).
     #[arg(long, value_name = "S")]
     pub sampler: Option<String>,
-    /// What bdg-inference synthesises with: ddpm (the model) or analytic (the baseline without
-    /// DDPM, from the camera's cloud alone, no checkpoint); sets `[inference] synthesis`.
-    #[arg(long, value_name = "ddpm|analytic", conflicts_with = "scripted")]
+    /// What bdg-inference synthesises with: ddpm (the model), analytic (the baseline without
+    /// DDPM, from the camera's cloud alone, no checkpoint) or single_hand_right /
+    /// single_hand_left (the one-hand pinch, which `[executor] hands` must match: use
+    /// --single-hand for both); sets `[inference] synthesis`.
+    #[arg(
+        long,
+        value_name = "ddpm|analytic|single_hand_right|single_hand_left",
+        conflicts_with = "scripted"
+    )]
     pub synthesis: Option<bdg_inference::serve::Synthesis>,
     /// The single-hand baseline: that hand alone pinches the top edge of the object the camera
     /// sees, thumb opposing the fingers, the other arm at rest; no squeeze, no slip recovery,

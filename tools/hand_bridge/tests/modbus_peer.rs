@@ -249,11 +249,14 @@ fn a_stalled_hand_goes_stale_with_its_reason_and_never_blocks_the_other() {
     left.send("stall");
     // How soon it is noticed is in cycles, with the real executor (tests/tests/hand_bridge.rs),
     // not in wall time here.
-    let state = executor.drive_until(open, "the left reading stale", |s| s.hands[0].stale == 1);
-    assert_eq!(
-        state.hands[1].stale, 0,
-        "the right hand stays fresh: {state:?}"
-    );
+    // The right hand's readings stay fresh beside the stale left one. Not asserted on the very
+    // sample the left turns stale: on a loaded machine one late poll can age both past the
+    // 40 ms limit at once (seen beside an evaluation: the right 40.6 ms old). A bridge whose
+    // left stall blocked the right would never show this; below, the right hand also follows
+    // a new target while the left stays stale.
+    executor.drive_until(open, "the left reading stale and the right fresh", |s| {
+        s.hands[0].stale == 1 && s.hands[1].stale == 0
+    });
     bridge.wait_for_line(
         &format!(
             "left hand 127.0.0.1:{}: a request timed out: ANGLE_ACT got no answer within 30 ms",
@@ -281,14 +284,14 @@ fn a_stalled_hand_goes_stale_with_its_reason_and_never_blocks_the_other() {
         0,
         "no HandSense while the left hand is stale"
     );
-    let mut state_now = HandState::zeroed();
-    executor.state.latest_into(&mut state_now).expect("receive");
+    // (A sample with the right fresh, as above: one late poll may age it past the limit.)
+    let state_now = executor.drive_until(right_target, "the right fresh, the left stale", |s| {
+        s.hands[1].stale == 0 && s.hands[0].age_ns > 40_000_000
+    });
     assert!(
         state_now.header.seq >= state_then.header.seq + 8,
         "HandState kept its 50 Hz"
     );
-    assert_eq!(state_now.hands[1].stale, 0);
-    assert!(state_now.hands[0].age_ns > 40_000_000);
 
     // Answering again: reconnected, fresh, HandSense back.
     left.send("ok");

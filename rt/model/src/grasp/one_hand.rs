@@ -203,7 +203,9 @@ pub fn one_hand_grasp(
         orientation_tolerance_rad: 5e-3,
         ..IkParams::default()
     };
-    let mut first_error = None;
+    // What a failure reports: the last posture search's reason, else the first place out of
+    // the quick solve's reach.
+    let mut reported_error = None;
     let mut searches = 0;
     // Toward the front is counter-clockwise for the right hand, clockwise for the left.
     let front = match side {
@@ -225,7 +227,7 @@ pub fn one_hand_grasp(
         // At most MAX_POSTURE_SEARCHES of those, so that a synthesis with no pinch answers
         // well within the inference gate's 0.5 s.
         if let Err(source) = arm.ik(&palm, &hug, &quick) {
-            first_error.get_or_insert(GraspError::Unreachable {
+            reported_error.get_or_insert(GraspError::Unreachable {
                 side,
                 palm_in_torso_m: palm.translation.vector.into(),
                 source: Box::new(source),
@@ -251,11 +253,11 @@ pub fn one_hand_grasp(
                 });
             }
             Err(error) => {
-                first_error = Some(error);
+                reported_error = Some(error);
             }
         }
     }
-    Err(first_error.unwrap_or(GraspError::InvalidRule {
+    Err(reported_error.unwrap_or(GraspError::InvalidRule {
         name: "EDGE_TURNS_RAD",
         value: f64::NAN,
     }))
