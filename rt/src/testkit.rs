@@ -4,8 +4,9 @@
 //! from what the real robot would sense:
 //!
 //! - joints go where they are commanded, except an arm whose commanded palm would enter the
-//!   object's slab (|y| < half width, below its top): that arm stays put — the object blocks the
-//!   palm, so the squeeze ends;
+//!   object's slab (|y| < half width, below its top): the object blocks that palm, so the
+//!   squeeze ends; a blocked palm still follows its command's rise and fall (it slides along
+//!   the object or carries it up) — unless [`FakeRobot::jammed`];
 //! - a blocked palm's pad reads contact ([`PALM_CONTACT_RAW`]); a finger closed past
 //!   `contact_angle_rad` feels a force growing with the overshoot (so the finger stage ends);
 //! - once both palms press and rise, the object comes along ([`FakeObject::anchored`] keeps it on
@@ -14,12 +15,15 @@
 //! - with [`FakeRobot::pinched_by`] set, one hand carries it alone (the single-hand baseline):
 //!   once all five of that hand's closing fingers touch, it rises with that palm and its whole
 //!   weight hangs there;
+//! - with [`FakeRobot::jammed`] set, blocked palms are caught on something that stays down: they
+//!   do not rise, nor does the object, and the arms' torques read a large pull down on them, as
+//!   palms wedged under a table edge do;
 //! - [`FakeRobot::drop_object`] lets it fall out; [`FakeRobot::finger_drag_n`] adds a force to
 //!   every closing finger, as an object sliding down through the fingers drags them (a slip).
 
 use bdg_model::grasp::{analytic_grasp, GraspError, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel, ARM_JOINTS};
-use nalgebra::{SVector, Vector3, Vector6};
+use nalgebra::{Isometry3, SVector, Vector3, Vector6};
 use shm_schema::{
     Digit, GraspSet, HandSense, Header, JointState, Side, Zeroable, DOF, JOINT_LIMITS, PADS,
 };
@@ -30,6 +34,9 @@ use crate::executor::{CommandOut, ExecutorConfig};
 pub const PALM_CONTACT_RAW: u16 = 2000;
 /// Gravity, m/s².
 const GRAVITY_MPS2: f64 = 9.81;
+/// The pull down on each palm of a jammed arm, N (palms wedged in the simulator, arms driven
+/// straight to the goal: 512 N on the two).
+const JAMMED_PULL_N: f64 = 250.0;
 
 /// The object between the palms: a slab across the torso's y axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -76,7 +83,12 @@ pub struct FakeRobot {
     /// The hand that carries the object alone once its fingers close on it (None: both palms
     /// must press it).
     pub pinched_by: Option<Side>,
+    /// Blocked palms are caught on something that stays down (see the module doc).
+    pub jammed: bool,
     blocked: [bool; 2],
+    /// Per blocked palm: its measured pose when it was blocked and its command's height then,
+    /// m (it follows the command's rise from there).
+    block_reference: [Option<(Isometry3<f64>, f64)>; 2],
     /// Commanded palm height when both palms first pressed the object, m.
     grip_z_m: Option<f64>,
     /// How far the object has been lifted off the table, m.
@@ -97,7 +109,9 @@ impl FakeRobot {
             dead_pads: false,
             finger_drag_n: 0.0,
             pinched_by: None,
+            jammed: false,
             blocked: [false; 2],
+            block_reference: [None; 2],
             grip_z_m: None,
             object_lift_m: 0.0,
             dropped: false,
@@ -139,14 +153,28 @@ impl FakeRobot {
                 .translation
                 .vector;
             commanded_z[side.index()] = palm.z;
-            let blocked = object.is_some_and(|object| {
-                palm.y.abs() < object.half_width_m && palm.z < object.top_z_m + self.object_lift_m
-            });
+            // A wedged palm stays caught wherever its command goes.
+            let blocked = (self.jammed && self.blocked[side.index()])
+                || object.is_some_and(|object| {
+                    palm.y.abs() < object.half_width_m
+                        && palm.z < object.top_z_m + self.object_lift_m
+                });
             self.blocked[side.index()] = blocked;
             if !blocked {
+                self.block_reference[side.index()] = None;
                 for index in side.arm() {
                     self.position_rad[index] = command_rad[index];
                 }
+            } else if !self.jammed {
+                let measured = self
+                    .model
+                    .arm(side)
+                    .palm_pose(&arm_q(side, &self.position_rad));
+                let (at_block, z_at_block) =
+                    *self.block_reference[side.index()].get_or_insert((measured, palm.z));
+                let mut target = at_block;
+                target.translation.vector.z += palm.z - z_at_block;
+                self.track_palm(side, &target);
             }
             for index in side.hand() {
                 if Some(index) != self.stuck_finger {
@@ -165,7 +193,7 @@ impl FakeRobot {
             ),
         };
         match (object, gripped, self.grip_z_m) {
-            (Some(object), true, Some(grip_z)) if !object.anchored => {
+            (Some(object), true, Some(grip_z)) if !object.anchored && !self.jammed => {
                 self.object_lift_m = (palm_z - grip_z).max(0.0);
             }
             (Some(_), true, None) => self.grip_z_m = Some(palm_z),
@@ -174,6 +202,43 @@ impl FakeRobot {
                 self.object_lift_m = 0.0;
             }
             _ => {}
+        }
+    }
+
+    /// Move `side`'s measured arm so its palm reaches `target`: a few least-norm steps through
+    /// the palm Jacobian's pseudo-inverse, the joints at a limit held there (as the real ones
+    /// stop) and left out of the next step.
+    fn track_palm(&mut self, side: Side, target: &Isometry3<f64>) {
+        let arm = self.model.arm(side);
+        for _ in 0..3 {
+            let q = arm_q(side, &self.position_rad);
+            let pose = arm.palm_pose(&q);
+            let position_error = target.translation.vector - pose.translation.vector;
+            let rotation_error = (target.rotation * pose.rotation.inverse()).scaled_axis();
+            let twist = Vector6::new(
+                position_error.x,
+                position_error.y,
+                position_error.z,
+                rotation_error.x,
+                rotation_error.y,
+                rotation_error.z,
+            );
+            let mut jacobian = arm.jacobian(&q);
+            for (offset, index) in side.arm().enumerate() {
+                let limit = &JOINT_LIMITS[index];
+                if q[offset] <= limit.lower_rad + 1e-9 || q[offset] >= limit.upper_rad - 1e-9 {
+                    jacobian.column_mut(offset).fill(0.0);
+                }
+            }
+            let Some(inverse) = (jacobian * jacobian.transpose()).try_inverse() else {
+                return;
+            };
+            let step: SVector<f64, ARM_JOINTS> = jacobian.transpose() * (inverse * twist);
+            for (offset, index) in side.arm().enumerate() {
+                let limit = &JOINT_LIMITS[index];
+                self.position_rad[index] = (self.position_rad[index] + step[offset])
+                    .clamp(limit.lower_rad, limit.upper_rad);
+            }
         }
     }
 
@@ -233,12 +298,20 @@ impl FakeRobot {
                 Some(pinching) if pinching == side => 1.0,
                 Some(_) => 0.0,
             };
-            if self.carrying() && share > 0.0 {
-                // Half the weight hangs from each palm (all of it from a pinching hand):
-                // τ = -Jᵀ w.
+            // The force pulling each palm down, N: a wedge's, or the weight hanging from the
+            // palms (half from each; all of it from a pinching hand).
+            let pull_n = if self.jammed && self.blocked[side.index()] {
+                JAMMED_PULL_N
+            } else if self.carrying() {
+                share * mass * GRAVITY_MPS2
+            } else {
+                0.0
+            };
+            if pull_n > 0.0 {
+                // τ = -Jᵀ w, as a real arm's torque sensing reads a wrench w at the palm.
                 let q = arm_q(side, &self.position_rad);
                 let jacobian = self.model.arm(side).jacobian(&q);
-                let wrench = Vector6::new(0.0, 0.0, -share * mass * GRAVITY_MPS2, 0.0, 0.0, 0.0);
+                let wrench = Vector6::new(0.0, 0.0, -pull_n, 0.0, 0.0, 0.0);
                 let torque: SVector<f64, ARM_JOINTS> = -(jacobian.transpose() * wrench);
                 for (offset, index) in side.arm().enumerate() {
                     state.effort_nm[index] = torque[offset];

@@ -193,6 +193,11 @@ impl Control for Echo {
         status.cycle = self.steps;
         status.state = ExecutorState::Idle as u32;
     }
+
+    fn fault(&self) -> shm_schema::Reason {
+        // Always Idle.
+        shm_schema::Reason::NONE
+    }
 }
 
 #[test]

@@ -30,7 +30,7 @@ use bdg_rt::testkit::{default_box_goal, FakeObject, FakeRobot};
 use shm_schema::ports::{open_node, EventQos, Listener, Notifier, Publisher, Subscriber};
 use shm_schema::{
     source, ExecutorState, ExecutorStatus, GraspSet, HandSense, Header, JointCommand, JointState,
-    OperatorCommand, OperatorCommandKind, RgbdFrame, ServiceNames, Side, Zeroable,
+    OperatorCommand, OperatorCommandKind, ReasonCode, RgbdFrame, ServiceNames, Side, Zeroable,
 };
 
 /// Counts calls into the system allocator made by one thread (the one under test), by kernel
@@ -413,6 +413,30 @@ fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
             "never reached {state:?}: {visited:?}"
         );
     }
+    // The report's state changes keep why the loop stopped: the drop's Failed, the abort's
+    // Fault; no other change carries a reason.
+    let stops: Vec<_> = rig
+        .runner
+        .transitions()
+        .map(|t| (t.to, t.reason.code()))
+        .filter(|(to, _)| matches!(to, ExecutorState::Failed | ExecutorState::Fault))
+        .collect();
+    assert_eq!(
+        stops.last(),
+        Some(&(ExecutorState::Fault, ReasonCode::OperatorAbort)),
+        "{stops:?}"
+    );
+    assert!(
+        stops
+            .iter()
+            .any(|(to, code)| *to == ExecutorState::Failed && *code != ReasonCode::None),
+        "{stops:?}"
+    );
+    assert!(rig
+        .runner
+        .transitions()
+        .filter(|t| !matches!(t.to, ExecutorState::Failed | ExecutorState::Fault))
+        .all(|t| t.reason.code() == ReasonCode::None));
     assert_eq!(rig.robot.last_status.cycle, WARM_UP_CYCLES + CYCLES);
     assert_eq!(rig.robot.last_status.lock_step, 1);
     assert_eq!(rig.robot.last_command.state_seq, rig.robot.seq());

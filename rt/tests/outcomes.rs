@@ -66,6 +66,29 @@ fn an_object_that_stays_on_the_table_ends_in_failed_no_load_never_done() {
 }
 
 #[test]
+fn palms_that_stay_stuck_in_the_lift_carry_nothing_whatever_they_feel() {
+    // A carried box: the measured palms rose with their command.
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Done));
+    let lift_m = ExecutorConfig::default().lift_height_m;
+    let rose_m = rig.status().palms_rose_m;
+    assert!((rose_m - lift_m).abs() < 0.005, "rose {rose_m} m");
+    // Wedged palms: held far apart, pulled down hard, but they never rose.
+    let mut rig = Rig::with_object(ExecutorConfig::default(), FakeObject::DEFAULT_BOX);
+    rig.robot.jammed = true;
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Failed));
+    let fault = rig.executor.fault();
+    assert_eq!(fault.code(), ReasonCode::NoLoadNotRaised, "{fault}");
+    assert_eq!(fault.stage(), Some(ExecutorState::Lift));
+    assert!(fault.value.abs() < 0.005, "{fault}");
+    assert!(fault.to_string().contains(" m"), "{fault}");
+    assert!(rig.status().carried_load_n > 100.0, "{:?}", rig.status());
+    assert!(rig.status().palms_held_apart_m > 0.015);
+    assert!(!rig.visited.contains(&ExecutorState::Hold));
+    assert_eq!(rig.robot.object_lift_m(), 0.0);
+}
+
+#[test]
 fn a_load_that_slips_out_in_the_hold_is_lost_within_the_check_cycles() {
     let config = ExecutorConfig::default();
     let mut rig = Rig::with_object(config, FakeObject::DEFAULT_BOX);

@@ -270,6 +270,10 @@ pub struct ExecutorStatus {
     /// How much farther apart the measured palms are than the commanded ones, m: the grip the
     /// load check sees (0 outside the lift, hold and done).
     pub palms_held_apart_m: f64,
+    /// How far the measured palms rose since the lift began, m: the lower of the grasping
+    /// palms, what the load check reads as "the lift raised them" (0 outside the lift, hold
+    /// and done).
+    pub palms_rose_m: f64,
     /// SCHED_FIFO priority in effect, 0 when not real-time.
     pub rt_priority: i32,
     /// CPU core the loop is pinned to, -1 when unpinned.

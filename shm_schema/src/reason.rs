@@ -86,11 +86,15 @@ pub enum ReasonCode {
     /// In the hold the object kept slipping after the executor's recoveries (re-squeeze and
     /// re-close): it is on its way out (`value` = recoveries made, `limit` = the most allowed).
     LostLoadSlipping = 26,
+    /// The lift did not raise the palms: they stayed stuck while their command rose, so
+    /// whatever they press on is not carried (`value` = how far the lower grasping palm rose,
+    /// m, `limit` = the least allowed, m: a fraction of the lift height).
+    NoLoadNotRaised = 27,
 }
 
 impl ReasonCode {
     /// Every code, in wire order.
-    pub const ALL: [ReasonCode; 27] = {
+    pub const ALL: [ReasonCode; 28] = {
         use ReasonCode::*;
         [
             None,
@@ -120,6 +124,7 @@ impl ReasonCode {
             NoLoadSlid,
             GraspSetFlaggedInvalid,
             LostLoadSlipping,
+            NoLoadNotRaised,
         ]
     };
 
@@ -136,6 +141,7 @@ impl ReasonCode {
                 | ReasonCode::NoLoadWeight
                 | ReasonCode::NoLoadRelaxed
                 | ReasonCode::NoLoadSlid
+                | ReasonCode::NoLoadNotRaised
                 | ReasonCode::LostLoad
                 | ReasonCode::LostLoadWeight
                 | ReasonCode::LostLoadSlipping
@@ -320,6 +326,11 @@ impl core::fmt::Display for Reason {
                 "no load: the grip loosened during the lift, the palms slid along an object that \
                  stayed down ({value:.3} m beyond their command, needs ≥ {limit:.3} m)"
             ),
+            ReasonCode::NoLoadNotRaised => write!(
+                f,
+                "no load: the lift did not raise the palms, they are stuck on something that \
+                 stayed down (rose {value:.3} m, needs ≥ {limit:.3} m)"
+            ),
             ReasonCode::LostLoad => write!(
                 f,
                 "load lost: the palms closed in, the object no longer holds them apart \
@@ -399,6 +410,7 @@ mod tests {
                 | ReasonCode::SqueezeOutOfTravel
                 | ReasonCode::NoLoad
                 | ReasonCode::NoLoadSlid
+                | ReasonCode::NoLoadNotRaised
                 | ReasonCode::LostLoad => &[" m"],
                 ReasonCode::NoLoadWeight
                 | ReasonCode::LostLoadWeight

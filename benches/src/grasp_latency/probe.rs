@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use shm_schema::ports::{open_node, PortError, Publisher, Subscriber};
+use shm_schema::ports::{open_node, Ipc, Node, PortError, Publisher, Subscriber};
 use shm_schema::{
     source, ExecutorState, ExecutorStatus, GraspSet, GraspSetReason, Header, JointCommand,
     ObjectCloud, OperatorCommand, OperatorCommandKind, RgbdFrame, ServiceNames, LEFT_ARM,
@@ -62,6 +62,8 @@ struct StatusSeen {
     goal_candidate: u32,
     rejected_goals: u64,
     last_rejection: String,
+    /// Why the executor is in Fault or Failed (empty otherwise).
+    fault: String,
 }
 
 /// A set waiting for its first arm command.
@@ -120,6 +122,18 @@ struct Ports {
 }
 
 impl Ports {
+    fn open(node: &Node<Ipc>, names: &ServiceNames) -> Result<Self, PortError> {
+        Ok(Ports {
+            frames: Subscriber::for_topic(node, names)?,
+            clouds: Subscriber::for_topic(node, names)?,
+            sets: Subscriber::for_topic(node, names)?,
+            commands: Subscriber::for_topic(node, names)?,
+            statuses: Subscriber::for_topic(node, names)?,
+            operator: Publisher::for_topic(node, names)?,
+            operator_seq: 0,
+        })
+    }
+
     fn send(&mut self, kind: OperatorCommandKind) -> Result<(), PortError> {
         self.operator_seq += 1;
         self.operator.publish(&OperatorCommand {
@@ -168,6 +182,10 @@ impl Seen {
                 goal_candidate: s.goal_candidate,
                 rejected_goals: s.rejected_goals,
                 last_rejection: s.last_rejection.to_string(),
+                fault: match ExecutorState::from_u32(s.state) {
+                    Some(ExecutorState::Fault | ExecutorState::Failed) => s.fault.to_string(),
+                    _ => String::new(),
+                },
             })
         })?;
         ports.commands.for_each_new(|c| {
@@ -217,10 +235,19 @@ impl Seen {
         Ok(())
     }
 
-    fn state_name(&self) -> &'static str {
+    /// The executor's last state, with its reason when it is Fault or Failed.
+    fn state_line(&self) -> String {
         match &self.last_status {
-            None => "no status yet",
-            Some(status) => status.state.map_or("unknown", ExecutorState::name),
+            None => "no status yet".to_string(),
+            Some(status) if !status.fault.is_empty() => format!(
+                "{}: {}",
+                status.state.map_or("unknown", ExecutorState::name),
+                status.fault
+            ),
+            Some(status) => status
+                .state
+                .map_or("unknown", ExecutorState::name)
+                .to_string(),
         }
     }
 
@@ -320,6 +347,21 @@ impl Probe {
                     .send(OperatorCommandKind::Abort)
                     .map_err(|e| e.to_string())?;
                 self.wait(Phase::Fault);
+            }
+            Phase::Set | Phase::Command(_) if status.state == Some(ExecutorState::Fault) => {
+                // Not the pipeline's latency: the executor stopped for a reason of its own
+                // (on a loaded machine, most often robot state late). Counted apart, with
+                // the reason, and the next request starts from a re-arm.
+                let what = match self.phase {
+                    Phase::Command(pending) => {
+                        format!("set {}: before its first arm command", pending.set_seq)
+                    }
+                    _ => "while the bench waited for a set".to_string(),
+                };
+                self.refused
+                    .push(format!("bdg-rt faulted {what} ({})", status.fault));
+                self.wait(Phase::Fault);
+                return self.on_status(status, seen, ports);
             }
             Phase::Command(Pending {
                 set_seq,
@@ -452,7 +494,7 @@ impl Probe {
                 "request {}: {what} within {:.0} s (executor {}; {} frames, {} clouds seen)",
                 self.samples.len(),
                 limit.as_secs_f64(),
-                seen.state_name(),
+                seen.state_line(),
                 seen.frames.len(),
                 seen.clouds.len()
             ));
@@ -490,15 +532,7 @@ pub(super) fn run_shape(
     // The bench's ports exist before the stack publishes anything.
     let node = open_node(&format!("{prefix}-probe")).map_err(|e| e.to_string())?;
     let port_error = |e: PortError| e.to_string();
-    let mut ports = Ports {
-        frames: Subscriber::for_topic(&node, &names).map_err(port_error)?,
-        clouds: Subscriber::for_topic(&node, &names).map_err(port_error)?,
-        sets: Subscriber::for_topic(&node, &names).map_err(port_error)?,
-        commands: Subscriber::for_topic(&node, &names).map_err(port_error)?,
-        statuses: Subscriber::for_topic(&node, &names).map_err(port_error)?,
-        operator: Publisher::for_topic(&node, &names).map_err(port_error)?,
-        operator_seq: 0,
-    };
+    let mut ports = Ports::open(&node, &names).map_err(port_error)?;
     let mut stack = starter.start(shape, &prefix, log)?;
     let in_log = |what: String| format!("{what} (the stack's output: {})", log.display());
 
@@ -561,4 +595,79 @@ pub(super) fn run_shape(
         refused: probe.refused,
         log: log.to_path_buf(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_schema::{Reason, ReasonCode};
+
+    /// Hand `probe` one status of an executor in Fault for `fault`; what it noted, and the
+    /// operator command it sent (kind, header seq).
+    fn fault_seen(
+        probe: &mut Probe,
+        ports: &mut Ports,
+        operator: &Subscriber<OperatorCommand>,
+        fault: Reason,
+    ) -> (String, u32, u64) {
+        let status = StatusSeen {
+            stamp_ns: 1,
+            state: Some(ExecutorState::Fault),
+            goal_seq: 0,
+            goal_candidate: 0,
+            rejected_goals: 0,
+            last_rejection: String::new(),
+            fault: fault.to_string(),
+        };
+        probe
+            .on_status(&status, &Seen::default(), ports)
+            .expect("a fault is not the bench's error");
+        assert!(matches!(probe.phase, Phase::Idle { .. }));
+        let sent = operator
+            .latest()
+            .expect("read")
+            .expect("a command was sent");
+        let noted = probe.refused.last().cloned().unwrap_or_default();
+        (noted, sent.command, sent.header.seq)
+    }
+
+    #[test]
+    fn a_fault_while_waiting_for_a_set_or_its_first_command_is_counted_apart_and_re_armed() {
+        let prefix = unique_tag("probe-test");
+        let names = ServiceNames::new(&prefix).expect("prefix");
+        let node = open_node(&format!("{prefix}-probe")).expect("node");
+        let mut ports = Ports::open(&node, &names).expect("ports");
+        let operator: Subscriber<OperatorCommand> =
+            Subscriber::for_topic(&node, &names).expect("operator subscriber");
+        let mut probe = Probe {
+            phase: Phase::Command(Pending {
+                upstream: Err(Lost::Cloud(7)),
+                set_seq: 3,
+                set_cloud_seq: 7,
+                set_ns: 1,
+                rejected_before: 0,
+                plan: None,
+            }),
+            since: Instant::now(),
+            samples: Vec::new(),
+            refused: Vec::new(),
+        };
+        let stale = Reason::new(ReasonCode::StaleRobotState, Reason::NO_JOINT, 2.0, 2.0, 40);
+        let rearm = OperatorCommandKind::Rearm as u32;
+
+        let (noted, sent, seq) = fault_seen(&mut probe, &mut ports, &operator, stale);
+        assert!(
+            noted.contains("set 3") && noted.contains("robot state stale"),
+            "{noted}"
+        );
+        assert_eq!((sent, seq), (rearm, 1));
+
+        // Idle again, waiting for the next set: a fault then is counted apart the same way
+        // (bdg-inference serves only an Idle executor, so no set would come).
+        probe.wait(Phase::Set);
+        let (noted, sent, seq) = fault_seen(&mut probe, &mut ports, &operator, stale);
+        assert!(noted.contains("waited for a set"), "{noted}");
+        assert_eq!((sent, seq), (rearm, 2));
+        assert_eq!(probe.refused.len(), 2, "{:?}", probe.refused);
+    }
 }

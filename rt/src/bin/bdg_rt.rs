@@ -17,7 +17,7 @@ use bdg_rt::driver::{
 };
 use bdg_rt::executor::Executor;
 use shm_schema::ports::{open_node_with, SignalHandlingMode};
-use shm_schema::ServiceNames;
+use shm_schema::{ExecutorState, ServiceNames};
 
 /// Small blocks iceoryx2 allocates per publish come from a static pool on the loop's thread, so
 /// the loop never enters malloc (see `bdg_rt::driver::alloc`).
@@ -118,8 +118,12 @@ fn main() -> Result<()> {
     use_pool_on_this_thread(false);
 
     for transition in runner.transitions() {
+        let why = match transition.to {
+            ExecutorState::Fault | ExecutorState::Failed => format!(" ({})", transition.reason),
+            _ => String::new(),
+        };
         eprintln!(
-            "bdg-rt: cycle {}: {} -> {}",
+            "bdg-rt: cycle {}: {} -> {}{why}",
             transition.cycle,
             transition.from.name(),
             transition.to.name()

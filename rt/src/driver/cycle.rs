@@ -29,6 +29,9 @@ pub trait Control {
     fn fill_status(&self, status: &mut ExecutorStatus);
     /// How late the coming cycle's wake-up was (wall clock only).
     fn note_wake_lateness(&mut self, _lateness_ns: i64) {}
+    /// Why the controller is in Fault or Failed (`Reason::NONE` otherwise): kept beside the
+    /// state change, so a log read after the run still says why.
+    fn fault(&self) -> Reason;
 }
 
 impl Control for Executor {
@@ -42,6 +45,10 @@ impl Control for Executor {
 
     fn note_wake_lateness(&mut self, lateness_ns: i64) {
         Executor::note_wake_lateness(self, lateness_ns)
+    }
+
+    fn fault(&self) -> Reason {
+        Executor::fault(self)
     }
 }
 
@@ -185,7 +192,7 @@ pub struct CycleCounters {
 }
 
 /// One executor state change, kept in a fixed ring for the report.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Transition {
     /// Cycle of the change.
     pub cycle: u64,
@@ -193,6 +200,8 @@ pub struct Transition {
     pub from: ExecutorState,
     /// State after.
     pub to: ExecutorState,
+    /// Why, when the change entered Fault or Failed (`Reason::NONE` otherwise).
+    pub reason: Reason,
 }
 
 /// Transitions kept for the report (the newest ones).
@@ -395,6 +404,10 @@ impl<C: Control> CycleRunner<C> {
                     cycle: self.counters.cycles,
                     from,
                     to: out.state,
+                    reason: match out.state {
+                        ExecutorState::Fault | ExecutorState::Failed => self.controller.fault(),
+                        _ => Reason::NONE,
+                    },
                 });
                 self.transitions_next = (self.transitions_next + 1) % TRANSITION_LOG;
             }

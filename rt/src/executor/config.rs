@@ -167,6 +167,10 @@ pub struct ExecutorConfig {
     /// fraction of how far it did when the lift began (palms that slid along an object that
     /// stayed down lose their grip).
     pub load_grip_kept_fraction: f64,
+    /// Load check: at the top of the lift the measured palms must have risen by at least this
+    /// fraction of `lift_height_m` (palms stuck under or against something that stays down
+    /// feel a load and stay held apart, but do not rise all the way: see `load.rs`).
+    pub load_min_rise_fraction: f64,
     /// Slip recovery in the hold (`slip.rs`): on a detected slip the palms squeeze further in
     /// and the fingers close harder, at most `slip_max_recoveries` times; off, the hold only
     /// watches the load (the ablation `--disable slip_recovery`).
@@ -244,6 +248,7 @@ impl Default for ExecutorConfig {
             load_min_held_apart_m: 0.015,
             load_relax_fraction: 0.85,
             load_grip_kept_fraction: 0.8,
+            load_min_rise_fraction: 0.68,
             slip_recovery: true,
             lift_slip_recovery: false,
             slip_finger_rise_n: 0.6,
@@ -432,6 +437,7 @@ impl ExecutorConfig {
             ("load_lost_fraction", self.load_lost_fraction),
             ("load_relax_fraction", self.load_relax_fraction),
             ("load_grip_kept_fraction", self.load_grip_kept_fraction),
+            ("load_min_rise_fraction", self.load_min_rise_fraction),
         ] {
             if !(0.0..=1.0).contains(&value) {
                 return Err(ConfigError {

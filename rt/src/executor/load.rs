@@ -15,6 +15,12 @@
 //!   part of their grip (25 kg objects: the palms held 22–39 % less far apart at the top than at
 //!   the start of the lift); a carried object keeps it (within 6 %): at the top it must still
 //!   hold them apart by `load_grip_kept_fraction` of what it did when the lift began.
+//! - **the palms rose**: palms wedged under or against something that stays down (arms driven
+//!   straight to the goal, without the staged approach) are held far apart and pulled down
+//!   hard, but the lift raises them only part of the way: at the top the lower grasping palm
+//!   must have risen by `load_min_rise_fraction` of `lift_height_m`, midway between the two
+//!   on the training split (10 cm lift, one trial per object: carried 78–95 mm; wedged
+//!   0.4–58 mm, held 0.19–0.34 m apart under 16–447 N).
 //! - **steadiness in the hold**: a carried load stays (within 2–5 % over the 2 s hold on every
 //!   scene). Palms stuck by friction to an object too heavy to leave the table also feel a pull,
 //!   and also stay held apart, but that pull relaxes as the contact creeps (25 kg objects:
@@ -51,6 +57,8 @@ pub struct LoadEvidence {
     pub held_apart_m: f64,
     /// The same when the lift began, m.
     pub held_apart_at_lift_m: f64,
+    /// How far the lower of the grasping measured palms rose since the lift began, m.
+    pub palms_rose_m: f64,
 }
 
 /// The vertical load on both palms from their wrenches: minus the sum of the z forces.
@@ -153,6 +161,11 @@ impl LoadMonitor {
         }
         let load = evidence.load_n;
         if !self.confirmed {
+            let least_rise_m = config.load_min_rise_fraction * config.lift_height_m;
+            let rose_m = evidence.palms_rose_m;
+            if rose_m.is_nan() || rose_m < least_rise_m {
+                return reason(ReasonCode::NoLoadNotRaised, rose_m, least_rise_m);
+            }
             let kept_m = config.load_grip_kept_fraction * evidence.held_apart_at_lift_m;
             if grip_is_evidence && grip < kept_m {
                 return reason(ReasonCode::NoLoadSlid, grip, kept_m);
@@ -231,6 +244,7 @@ mod tests {
             load_n,
             held_apart_m: 0.05,
             held_apart_at_lift_m: 0.05,
+            palms_rose_m: ExecutorConfig::default().lift_height_m - 0.01,
         }
     }
 
@@ -374,6 +388,7 @@ mod tests {
             load_n: 34.0,
             held_apart_m: 0.035,
             held_apart_at_lift_m: 0.052,
+            palms_rose_m: 0.097,
         };
         let verdict = run(
             &mut LoadMonitor::new(),
@@ -398,6 +413,51 @@ mod tests {
                 settled,
                 LoadPhase::AfterLift,
                 cycles
+            ),
+            LoadVerdict::Carrying
+        );
+    }
+
+    #[test]
+    fn palms_that_did_not_rise_carry_nothing_however_hard_they_are_pulled() {
+        let config = ExecutorConfig::default();
+        // Arms driven straight to the goal wedged both palms: 512 N, 0.34 m held apart, and
+        // the palms 4 mm up after a 10 cm lift.
+        let wedged = LoadEvidence {
+            load_n: 512.0,
+            held_apart_m: 0.34,
+            held_apart_at_lift_m: 0.34,
+            palms_rose_m: 0.004,
+        };
+        for rose_m in [0.004, f64::NAN, -0.01] {
+            let evidence = LoadEvidence {
+                palms_rose_m: rose_m,
+                ..wedged
+            };
+            let verdict = run(
+                &mut LoadMonitor::new(),
+                evidence,
+                LoadPhase::AfterLift,
+                config.load_check_cycles,
+            );
+            let LoadVerdict::NoLoad(reason) = verdict else {
+                panic!("expected NoLoad, got {verdict:?}");
+            };
+            assert_eq!(reason.code(), ReasonCode::NoLoadNotRaised);
+            let least_m = config.load_min_rise_fraction * config.lift_height_m;
+            assert!((reason.limit - least_m).abs() < 1e-12, "{reason}");
+        }
+        // Risen by most of the lift (a heavy load sags the arms a little): carried.
+        let risen = LoadEvidence {
+            palms_rose_m: 0.8 * config.lift_height_m,
+            ..wedged
+        };
+        assert_eq!(
+            run(
+                &mut LoadMonitor::new(),
+                risen,
+                LoadPhase::AfterLift,
+                config.load_check_cycles
             ),
             LoadVerdict::Carrying
         );

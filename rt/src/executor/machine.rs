@@ -103,6 +103,10 @@ pub struct Executor {
     pub(super) carried_load_n: f64,
     pub(super) palms_held_apart_m: f64,
     pub(super) palms_held_apart_at_lift_m: f64,
+    /// The measured palms when the lift began, to tell a lift that raised them from one
+    /// whose palms stayed stuck.
+    pub(super) measured_palms_at_lift: [Vector3<f64>; 2],
+    pub(super) palms_rose_m: f64,
     pub(super) slip: SlipDetector,
     pub(super) recovery: SlipRecovery,
 
@@ -161,6 +165,8 @@ impl Executor {
             carried_load_n: 0.0,
             palms_held_apart_m: 0.0,
             palms_held_apart_at_lift_m: 0.0,
+            measured_palms_at_lift: [Vector3::zeros(); 2],
+            palms_rose_m: 0.0,
             slip: SlipDetector::new(),
             recovery: SlipRecovery::NONE,
             late_wake_excused: false,
@@ -254,6 +260,7 @@ impl Executor {
         status.palm_contact_raw = self.palm_contact_raw.map(u32::from);
         status.carried_load_n = self.carried_load_n;
         status.palms_held_apart_m = self.palms_held_apart_m;
+        status.palms_rose_m = self.palms_rose_m;
         status.slip_recoveries = self.slip_recoveries();
     }
 
@@ -484,6 +491,7 @@ impl Executor {
             ExecutorState::Idle => {
                 self.carried_load_n = 0.0;
                 self.palms_held_apart_m = 0.0;
+                self.palms_rose_m = 0.0;
             }
             _ => {}
         }

@@ -240,11 +240,14 @@ impl Executor {
                 start_in_torso: palm.translation.vector,
                 orientation: palm.rotation,
             };
-            self.previous_measured_palms[side.index()] = self
+            let measured = self
                 .palm_pose_of(side, &self.measured_rad)
                 .translation
                 .vector;
+            self.previous_measured_palms[side.index()] = measured;
+            self.measured_palms_at_lift[side.index()] = measured;
         }
+        self.palms_rose_m = 0.0;
     }
 
     /// Palms up by the lift height, then — palms still — the load check: the next stage runs
@@ -379,12 +382,26 @@ impl Executor {
         separation(&self.measured_rad) - separation(&self.command_rad)
     }
 
+    /// How far the lower of the grasping measured palms rose since the lift began, m.
+    fn measure_palms_rose_m(&self) -> f64 {
+        Side::BOTH
+            .into_iter()
+            .filter(|side| self.config.hands.grasps_with(*side))
+            .map(|side| {
+                self.palm_pose_of(side, &self.measured_rad).translation.z
+                    - self.measured_palms_at_lift[side.index()].z
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     fn check_load(&mut self, phase: LoadPhase) -> LoadVerdict {
         self.palms_held_apart_m = self.measure_palms_held_apart_m();
+        self.palms_rose_m = self.measure_palms_rose_m();
         let evidence = LoadEvidence {
             load_n: self.carried_load_n,
             held_apart_m: self.palms_held_apart_m,
             held_apart_at_lift_m: self.palms_held_apart_at_lift_m,
+            palms_rose_m: self.palms_rose_m,
         };
         self.load
             .observe(&evidence, phase, &self.config, self.cycle)

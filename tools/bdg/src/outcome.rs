@@ -105,6 +105,7 @@ pub fn cause_of_reason(reason: &Reason) -> Option<Cause> {
         ReasonCode::NoLoad
         | ReasonCode::NoLoadWeight
         | ReasonCode::NoLoadSlid
+        | ReasonCode::NoLoadNotRaised
         | ReasonCode::NoLoadRelaxed => Cause::NoLoadAfterLift,
         ReasonCode::LostLoad | ReasonCode::LostLoadWeight | ReasonCode::LostLoadSlipping => {
             Cause::SlippedInHold
@@ -203,6 +204,11 @@ mod tests {
             ),
             (
                 ReasonCode::NoLoadSlid,
+                ExecutorState::Lift,
+                Cause::NoLoadAfterLift,
+            ),
+            (
+                ReasonCode::NoLoadNotRaised,
                 ExecutorState::Lift,
                 Cause::NoLoadAfterLift,
             ),

@@ -136,6 +136,7 @@ pub fn executor_status(status: &ExecutorStatus) -> Value {
         "palm_contact_raw": status.palm_contact_raw.to_vec(),
         "carried_load_n": float(status.carried_load_n),
         "palms_held_apart_m": float(status.palms_held_apart_m),
+        "palms_rose_m": float(status.palms_rose_m),
         "rt_priority": status.rt_priority,
         "cpu_core": status.cpu_core,
         "memory_locked": status.memory_locked,
@@ -449,6 +450,12 @@ pub fn decode_executor_status(bytes: &[u8]) -> Result<ExecutorStatus, DecodeErro
     }
     status.carried_load_n = f.f64("carried_load_n")?;
     status.palms_held_apart_m = f.f64("palms_held_apart_m")?;
+    // Recordings made before the field was recorded did not measure it.
+    status.palms_rose_m = if f.map.contains_key("palms_rose_m") {
+        f.f64("palms_rose_m")?
+    } else {
+        f64::NAN
+    };
     status.rt_priority = i32_of("rt_priority")?;
     status.cpu_core = i32_of("cpu_core")?;
     status.memory_locked = f.u32("memory_locked")?;

@@ -137,6 +137,7 @@ fn a_joint_command_and_a_status_come_back_exactly() {
     status.candidate_refusals[3] = Reason::new(ReasonCode::AboveLimit, 3, 3.4, 3.18, 8);
     status.carried_load_n = 0.1;
     status.palms_held_apart_m = 0.21;
+    status.palms_rose_m = 0.093;
     status.cpu_core = -1;
     status.slip_recoveries = 3;
     let value = super::executor_status(&status);
@@ -152,14 +153,15 @@ fn a_joint_command_and_a_status_come_back_exactly() {
     );
     let back = decode_executor_status(value.to_string().as_bytes()).expect("decodes");
     assert_eq!(back, status);
-    // A recording from before the field was recorded: no recovery, everything else as written.
+    // A recording from before the fields were recorded: no recovery, the palms' rise not
+    // measured, everything else as written.
     let mut older = value.clone();
-    older
-        .as_object_mut()
-        .expect("an object")
-        .remove("slip_recoveries");
+    let fields = older.as_object_mut().expect("an object");
+    fields.remove("slip_recoveries");
+    fields.remove("palms_rose_m");
     let back = decode_executor_status(older.to_string().as_bytes()).expect("decodes");
     assert_eq!(back.slip_recoveries, 0);
+    assert!(back.palms_rose_m.is_nan());
     assert_eq!(back.cycle, status.cycle);
 }
 

@@ -147,7 +147,7 @@ fn schema_value(name: &str) -> Option<Value> {
                 "fault": reason(), "last_rejection": reason(),
                 "candidate_refusals": array(reason(), 16), "candidates_refused": uint(),
                 "palm_contact_raw": array(uint(), 2), "carried_load_n": float(),
-                "palms_held_apart_m": float(),
+                "palms_held_apart_m": float(), "palms_rose_m": float(),
                 "rt_priority": int(), "cpu_core": int(), "memory_locked": uint(),
                 "slip_recoveries": uint(),
             }),
