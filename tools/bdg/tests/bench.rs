@@ -43,6 +43,29 @@ fn cyclictest_expected() -> bool {
     }
 }
 
+/// The last lines of each learned-stack log under `raw`, so that a failure shows why the
+/// stack stopped (bdg-rt's reason for a Fault among them) and not only where its log was.
+fn stack_log_tails(raw: &std::path::Path) -> String {
+    const LINES: usize = 40;
+    let mut logs: Vec<_> = std::fs::read_dir(raw)
+        .map(|dir| dir.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    logs.retain(|path| {
+        path.file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.starts_with("grasp-latency-") && n.ends_with(".log"))
+    });
+    logs.sort();
+    let mut tails = String::new();
+    for path in logs {
+        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        let tail = lines[lines.len().saturating_sub(LINES)..].join("\n");
+        tails += &format!("--- last {LINES} lines of {}:\n{tail}\n", path.display());
+    }
+    tails
+}
+
 /// Cells of the report's table rows that start with `| {load} | {source} |`.
 fn row_cells<'a>(report: &'a str, load: &str, source: &str) -> Option<Vec<&'a str>> {
     let start = format!("| {load} | {source} |");
@@ -90,6 +113,9 @@ fn quick_bench_writes_a_report_with_every_section_and_both_figures() {
     let log = std::fs::read_to_string(&log_path).unwrap_or_default();
     let report = std::fs::read_to_string(out.join("report.md"))
         .unwrap_or_else(|_| panic!("report.md written:\n{log}"));
+    // A failed request names the stack's log; CI keeps only this test's output, so the tail
+    // of each of the stack's logs goes with the failure message.
+    let log = format!("{log}\n{}", stack_log_tails(&out.join("raw")));
     assert!(status.success(), "bdg bench failed:\n{log}\n{report}");
 
     let mut from = 0;
