@@ -551,7 +551,8 @@ fn run_cyclictest(
     })
 }
 
-fn tail(text: &str, lines: usize) -> String {
+/// The last `lines` lines of `text` (a log quoted in an error or a failed test's message).
+pub fn tail(text: &str, lines: usize) -> String {
     let all: Vec<&str> = text.lines().collect();
     all[all.len().saturating_sub(lines)..].join("\n")
 }

@@ -59,8 +59,7 @@ fn stack_log_tails(raw: &std::path::Path) -> String {
     let mut tails = String::new();
     for path in logs {
         let text = std::fs::read_to_string(&path).unwrap_or_default();
-        let lines: Vec<&str> = text.lines().collect();
-        let tail = lines[lines.len().saturating_sub(LINES)..].join("\n");
+        let tail = bdg_benches::lateness::tail(&text, LINES);
         tails += &format!("--- last {LINES} lines of {}:\n{tail}\n", path.display());
     }
     tails
