@@ -5,9 +5,9 @@
 //! object too small to segment: perception). A second run of the same command resumes (runs
 //! nothing) and gives the same table; the folder run with fewer variants keeps the others
 //! aside and takes them back; shards merged give the table of the whole; a second
-//! evaluation with the same seed gives the same table and the same outcome for every trial, a
-//! success at the same simulated instant (on a loaded machine too: the world waits for the
-//! goal).
+//! evaluation with the same seed, rendering every camera frame where the first stopped at the
+//! goal, gives the same table and the same outcome for every trial, a success at the same
+//! simulated instant (on a loaded machine too: the world waits for the goal).
 //!
 //! Whether the full system succeeds is not asserted: that is the model's quality, measured by
 //! the full run in the README, not a property of the harness.
@@ -139,13 +139,57 @@ fn quick_evaluation_tables_causes_resume_merge_and_determinism() {
         table
     );
 
-    // A second evaluation with the same seed: the same table.
+    // A second evaluation with the same seed, rendering the camera through every trial
+    // (`--every-frame`) where the first stopped at the goal: the same table.
     let second = scratch.path().join("second");
-    quick(&second);
+    let second_arg = second.display().to_string();
+    let run = run_bdg(
+        &[
+            "eval",
+            "--quick",
+            "--seed",
+            "2026",
+            "--out",
+            &second_arg,
+            "--every-frame",
+        ],
+        LIMIT,
+    );
+    assert_eq!(run.code, Some(0), "{}\n{}", run.stdout, run.stderr);
+    let stopped = "(--frames-until-goal)";
+    let sim_logs = |dir: &Path| -> Vec<String> {
+        let mut logs: Vec<String> = dir
+            .join("logs")
+            .read_dir()
+            .expect("logs/")
+            .map(|entry| std::fs::read_to_string(entry.expect("entry").path()).expect("log"))
+            .collect();
+        logs.sort();
+        logs
+    };
+    // Every trial whose goal was a grasp set the executor took (not a flagged one, which
+    // ends the trial before the world steps on).
+    let with_goal: Vec<String> = sim_logs(&first)
+        .into_iter()
+        .filter(|log| log.contains("goal from bdg-inference"))
+        .collect();
+    assert!(!with_goal.is_empty(), "no trial of --quick had a goal");
+    for log in with_goal {
+        assert!(
+            log.contains(stopped),
+            "the frames did not stop at the goal:\n{log}"
+        );
+    }
+    for log in sim_logs(&second) {
+        assert!(
+            !log.contains(stopped),
+            "--every-frame stopped the frames:\n{log}"
+        );
+    }
     assert_eq!(
         std::fs::read_to_string(second.join("table.md")).unwrap(),
         table,
-        "two runs with the same seed gave different tables"
+        "two runs with the same seed, one with --every-frame, gave different tables"
     );
     // … and the same trials: the world waits for the goal, the judge starts at the goal's
     // frame and stops at the sample that decides a success, so neither the outcome nor a
@@ -175,7 +219,7 @@ fn quick_evaluation_tables_causes_resume_merge_and_determinism() {
     assert_eq!(
         by_index(&second),
         by_index(&first),
-        "two runs judged a trial differently"
+        "two runs judged a trial differently (the second rendered every frame)"
     );
 }
 

@@ -58,6 +58,7 @@ impl DemoStacks {
             scene: None,
             urdf: None,
             lock_step: false,
+            frames_until_goal: false,
             no_perception: false,
             external_cloud: false,
         };

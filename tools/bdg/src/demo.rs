@@ -159,6 +159,7 @@ pub fn run(args: &DemoArgs) -> Result<ExitCode> {
         scene: args.scene.as_deref(),
         urdf: args.urdf.as_deref(),
         lock_step: args.lock_step,
+        frames_until_goal: false,
         no_perception: args.no_perception,
         external_cloud: false,
     };

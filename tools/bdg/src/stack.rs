@@ -26,6 +26,9 @@ pub struct StackOptions<'a> {
     pub urdf: Option<&'a Path>,
     /// Simulator and executor in lock-step.
     pub lock_step: bool,
+    /// Lock-step: bdg-sim renders camera frames only until the first grasp set has gone out
+    /// (`--frames-until-goal`), for a trial whose goal is that set and that records nothing.
+    pub frames_until_goal: bool,
     /// Scripted only: no bdg-perception.
     pub no_perception: bool,
     /// Learned: the object cloud comes from the launcher (full observation), so no
@@ -128,6 +131,9 @@ pub fn processes(
         // Every lock-step launch is a trial that sends a goal (scripted or learned): the world
         // waits for it, so a trial is the same on a loaded machine.
         sim_args.extend(["--lock-step".to_string(), "--wait-for-goal".to_string()]);
+        if options.frames_until_goal {
+            sim_args.push("--frames-until-goal".to_string());
+        }
         rt_args.push("--lock-step".to_string());
     }
     let mut all = vec![("bdg-sim", sim_args), ("bdg-rt", rt_args)];
@@ -255,6 +261,7 @@ mod tests {
             scene: None,
             urdf: None,
             lock_step: true,
+            frames_until_goal: false,
             no_perception: false,
             external_cloud: false,
         };
@@ -279,5 +286,36 @@ mod tests {
             .map(|(name, _)| *name)
             .collect();
         assert!(!names.contains(&"bdg-inference"), "{names:?}");
+    }
+
+    #[test]
+    fn frames_stop_after_the_goal_only_when_asked_and_only_in_lock_step() {
+        let (config, _) = StackConfig::load(None).expect("shipped");
+        let run_dir = RunDir::create(&format!("bdg-stack-frames-{}", std::process::id()), &config)
+            .expect("dir");
+        let sim_args = |lock_step: bool, frames_until_goal: bool| -> Vec<String> {
+            let options = StackOptions {
+                prefix: "bdg-stack-frames",
+                scripted: false,
+                model: None,
+                sampler: None,
+                scene: None,
+                urdf: None,
+                lock_step,
+                frames_until_goal,
+                no_perception: false,
+                external_cloud: false,
+            };
+            processes(&config, &options, &run_dir)
+                .into_iter()
+                .find(|(name, _)| *name == "bdg-sim")
+                .expect("bdg-sim starts")
+                .1
+        };
+        let flag = "--frames-until-goal".to_string();
+        assert!(sim_args(true, true).contains(&flag));
+        assert!(!sim_args(true, false).contains(&flag));
+        // bdg-sim refuses the flag without --wait-for-goal, which only lock-step passes.
+        assert!(!sim_args(false, true).contains(&flag));
     }
 }

@@ -105,6 +105,11 @@ pub struct RunArgs {
     /// With --record: keep the successes' recordings too.
     #[arg(long)]
     pub record_all: bool,
+    /// Render every camera frame of a trial. By default (and never with --record) bdg-sim
+    /// renders frames only until the trial's goal, the first grasp set, has gone out: nothing
+    /// reads the later ones, and they were most of a trial's wall time.
+    #[arg(long)]
+    pub every_frame: bool,
     /// Run only part I of N (0-based) of the trial list; join the parts with `bdg eval merge`.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
@@ -286,6 +291,7 @@ fn evaluate(args: &RunArgs) -> Result<ExitCode> {
         record: args.record.as_deref().map(|dir| (dir, args.record_all)),
         wall_timeout: Duration::from_secs_f64(args.wall_timeout_s.max(1.0)),
         unpinned: args.jobs > 1,
+        every_frame: args.every_frame,
         interrupted,
     };
     let bar = ProgressBar::new(todo.len() as u64);

@@ -40,6 +40,8 @@ pub struct TrialContext<'a> {
     pub wall_timeout: Duration,
     /// Unpin the processes (several trials at once share the cores).
     pub unpinned: bool,
+    /// Render the camera through the whole trial, not only until its goal has gone out.
+    pub every_frame: bool,
     /// Set by Ctrl-C.
     pub interrupted: &'a AtomicBool,
 }
@@ -121,6 +123,8 @@ pub fn run_trial(trial: &PlannedTrial, context: &TrialContext) -> Result<TrialRe
         scene: Some(&scene_path),
         urdf: None,
         lock_step: true,
+        // The goal is the first grasp set (`watch`); a recording keeps every frame.
+        frames_until_goal: !context.every_frame && context.record.is_none(),
         no_perception: false,
         external_cloud: oracle.is_some(),
     };

@@ -169,6 +169,7 @@ pub fn processes(
         scene: None,
         urdf: options.urdf,
         lock_step: false,
+        frames_until_goal: false,
         no_perception: false,
         external_cloud: false,
     };

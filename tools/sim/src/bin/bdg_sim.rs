@@ -68,6 +68,11 @@ struct Args {
     /// the run's timing is the machine's from then on), ms.
     #[arg(long, value_name = "MS", default_value_t = 10_000)]
     goal_wait_timeout_ms: u64,
+    /// With --wait-for-goal: render no camera frame once a grasp set has gone out. For a trial
+    /// whose goal is the first set (`bdg eval`): its later frames would feed nobody but a
+    /// recorder, and they are most of a trial's wall time (a vessel frame takes 300–400 ms).
+    #[arg(long, requires = "wait_for_goal")]
+    frames_until_goal: bool,
     /// Pin the process to this CPU core (a warning, not an error, if that fails).
     #[arg(long, value_name = "N")]
     core: Option<usize>,
@@ -149,6 +154,8 @@ struct Stats {
     goal_wait: Option<Duration>,
     /// `--wait-for-goal`: none came in time.
     goal_wait_timed_out: bool,
+    /// `--frames-until-goal`: the first state rendered without its frame.
+    frames_stopped_at: Option<u64>,
     missed_deadlines: u64,
     /// Latest wake-up past its deadline on the wall clock, and the period it began.
     wake_worst_ns: i64,
@@ -238,16 +245,18 @@ struct Published {
 
 /// Lock-step: the frame due at this state (if any) is rendered before the state goes out, so
 /// whoever reads state `seq` finds its frame already published, and no frame is ever skipped.
+/// `render` false: no frame at all (`--frames-until-goal` once the goal is out).
 fn publish_lock_step(
     ports: &Ports,
     camera: &mut Option<CameraStream>,
+    render: bool,
     world: &SimWorld,
     seq: u64,
     faults: &mut FaultInjector,
 ) -> Result<Published> {
     let header = Header::now(seq, source::SIMULATOR);
     let mut frame = false;
-    if let Some(camera) = camera.as_mut() {
+    if let Some(camera) = camera.as_mut().filter(|_| render) {
         if camera.on_state(world, seq, header.stamp_ns)? == FrameOffer::HandedOver {
             camera.wait_rendered()?;
             frame = true;
@@ -323,11 +332,13 @@ fn run_lock_step(
     let goal_timeout = Duration::from_millis(args.goal_wait_timeout_ms.max(1));
     // Only at the first frame: once waited for, the goal has gone out (or never will).
     let mut awaiting_goal = args.wait_for_goal;
+    // `--frames-until-goal`: cleared once a grasp set is seen to have gone out.
+    let mut render = true;
     let mut command = JointCommand::zeroed();
     let mut seq = 1;
     ports.connect()?;
     listener.try_drain()?;
-    let mut published = publish_lock_step(ports, camera, world, seq, faults)?;
+    let mut published = publish_lock_step(ports, camera, render, world, seq, faults)?;
     loop {
         let notified = published.notified;
         if stop.load(Ordering::Relaxed) || args.max_periods.is_some_and(|n| stats.periods >= n) {
@@ -370,13 +381,20 @@ fn run_lock_step(
             wait_for_goal(ports, seq, goal_timeout, stop, stats)?;
             awaiting_goal = false;
         }
+        if args.frames_until_goal && render && !awaiting_goal {
+            // After a timed-out wait the goal may still come: looked for every period.
+            if stats.goal_wait.is_some() || ports.goal_published()? {
+                render = false;
+                stats.frames_stopped_at = Some(seq + 1);
+            }
+        }
         ports.take_faults(faults, seq + 1)?;
         faults.begin_period(world);
         step(world, stats)?;
         seq += 1;
         // Wake-ups that arrive late belong to an old state.
         listener.try_drain()?;
-        published = publish_lock_step(ports, camera, world, seq, faults)?;
+        published = publish_lock_step(ports, camera, render, world, seq, faults)?;
         faults.end_period();
         if let Some(every) = args.print_truth_every.filter(|n| *n > 0) {
             if seq % every == 0 {
@@ -614,6 +632,12 @@ fn main() -> Result<()> {
                 eprintln!("bdg-sim: the run ended before a goal came")
             }
         }
+    }
+    if let Some(state) = stats.frames_stopped_at {
+        eprintln!(
+            "bdg-sim: no camera frame from state {state} on: the goal had gone out \
+             (--frames-until-goal)"
+        );
     }
     if let Some(servers) = &ports.hand_servers {
         let [left, right] = servers.angle_set_writes();
