@@ -42,7 +42,8 @@ struct SqueezeSnapshot {
 fn terms_line(t: &RankTerms) -> String {
     format!(
         "opp {:.2} face {:.2}/{:.2} surf {:.3}/{:.3} ahead {:+.3}/{:+.3} palmz {:.3}/{:.3} \
-         handz {:+.3}/{:+.3} margin {:.2} contact {:.3}/{:.3} standoff {:.3}/{:.3} solid {:.3}/{:.3}",
+         handz {:+.3}/{:+.3} margin {:.2} contact {:.3}/{:.3} standoff {:.3}/{:.3} solid {:.3}/{:.3} \
+         tilt {:+.2}/{:+.2} gap {:.3}",
         t.palms_opposed_cos,
         t.facing_cos[0],
         t.facing_cos[1],
@@ -60,7 +61,10 @@ fn terms_line(t: &RankTerms) -> String {
         t.palm_standoff_m[0],
         t.palm_standoff_m[1],
         t.solid_distance_m[0],
-        t.solid_distance_m[1]
+        t.solid_distance_m[1],
+        t.palm_normal_z[0],
+        t.palm_normal_z[1],
+        t.palm_height_gap_m
     )
 }
 

@@ -65,6 +65,15 @@ pub struct RankConfig {
     pub clearance_weight_per_m: f64,
     /// Hand clearance beyond which more scores nothing, m.
     pub clearance_cap_m: f64,
+    /// Score per unit of the steeper palm normal's vertical component (subtracted; 0 as
+    /// shipped). The squeeze presses along the normals, and on the training split the
+    /// in-process trials of sampled grasps that slid had palms tilted 0.10 (median) against
+    /// 0.06 for those held — but picking by it lost trials through the real processes
+    /// (README, "Ranking level palms at one height").
+    pub tilt_weight: f64,
+    /// Score per metre of height between the two palm origins (subtracted; 0 as shipped, for
+    /// the same reason): palms at different heights squeeze along a slanted line.
+    pub height_gap_weight_per_m: f64,
 }
 
 impl Default for RankConfig {
@@ -88,6 +97,8 @@ impl Default for RankConfig {
             margin_cap_rad: 0.2,
             clearance_weight_per_m: 4.0,
             clearance_cap_m: 0.05,
+            tilt_weight: 0.0,
+            height_gap_weight_per_m: 0.0,
         }
     }
 }
@@ -127,6 +138,13 @@ impl RankConfig {
                 1e3,
             ),
             ("clearance_cap_m", self.clearance_cap_m, 0.0, 1.0),
+            ("tilt_weight", self.tilt_weight, 0.0, 1e3),
+            (
+                "height_gap_weight_per_m",
+                self.height_gap_weight_per_m,
+                0.0,
+                1e3,
+            ),
         ];
         for (name, value, low, high) in named {
             // NaN fails both comparisons.

@@ -22,8 +22,10 @@
 //!
 //! A candidate that fails a threshold is rejected with a reason stating the value and the
 //! limit in their units; a non-finite sample is always rejected, and ranks last. The rest are
-//! ordered by a score that rewards opposition, facing, contact and margins. Contact is scored
-//! by the distance to the nearest point seen. The distance to the fitted solid is reported
+//! ordered by a score that rewards opposition, facing, contact and margins (palms tilted off
+//! level and at different heights are measured and can be penalised, `tilt_weight` and
+//! `height_gap_weight_per_m`; off as shipped). Contact is scored by the distance to the
+//! nearest point seen. The distance to the fitted solid is reported
 //! beside it (a palm on a face the camera does not see is far from every point seen but on
 //! the solid) and not scored: scoring it lost 11 of 105 held-out trials (README). Ranking 16
 //! candidates costs a few milliseconds (two IK solves of at most 150 iterations each per
@@ -70,6 +72,10 @@ pub struct RankTerms {
     pub solid_distance_m: [f64; 2],
     /// Each palm origin's height above the table, m.
     pub palm_clearance_m: [f64; 2],
+    /// The vertical component of each palm normal (0: level; the analytic grasp's palms are).
+    pub palm_normal_z: [f64; 2],
+    /// Height between the two palm origins, m.
+    pub palm_height_gap_m: f64,
     /// The lowest corner of each hand's collision boxes above the table, m.
     pub hand_clearance_m: [f64; 2],
     /// Whether each arm can track the executor's squeeze (to the first contact and
@@ -240,6 +246,8 @@ impl<'a> Ranker<'a> {
             surface_ahead_m: [0.0; 2],
             solid_distance_m: [f64::NAN; 2],
             palm_clearance_m: [0.0; 2],
+            palm_normal_z: [0.0; 2],
+            palm_height_gap_m: 0.0,
             hand_clearance_m: [0.0; 2],
             squeeze_contact_m: [f64::NAN; 2],
             palm_standoff_m: [f64::NAN; 2],
@@ -263,6 +271,7 @@ impl<'a> Ranker<'a> {
             let normal = palm.rotation * Vector3::z();
             normals[s] = normal;
             palms[s] = position;
+            terms.palm_normal_z[s] = normal.z;
             let to_centroid = cloud.centroid - position;
             terms.facing_cos[s] = match to_centroid.try_normalize(1e-9) {
                 Some(direction) => normal.dot(&direction),
@@ -295,6 +304,7 @@ impl<'a> Ranker<'a> {
             }
         }
         terms.palms_opposed_cos = -normals[0].dot(&normals[1]);
+        terms.palm_height_gap_m = (palms[0].z - palms[1].z).abs();
         // The hands at the goal's preshape (the table clearance: where the fingers close to;
         // an open finger that grazes the table bends), and open as the executor carries them
         // through the squeeze (what meets the object first).
@@ -496,9 +506,14 @@ impl<'a> Ranker<'a> {
         let clearance = terms.hand_clearance_m[0]
             .min(terms.hand_clearance_m[1])
             .clamp(0.0, c.clearance_cap_m);
+        let tilt = terms.palm_normal_z[0]
+            .abs()
+            .max(terms.palm_normal_z[1].abs());
         terms.palms_opposed_cos + facing - c.surface_weight_per_m * surface
             + c.margin_weight_per_rad * terms.joint_margin_rad.clamp(0.0, c.margin_cap_rad)
             + c.clearance_weight_per_m * clearance
+            - c.tilt_weight * tilt
+            - c.height_gap_weight_per_m * terms.palm_height_gap_m
     }
 
     /// Rank `samples` for `cloud` (torso frame, m): accepted candidates best first, then the

@@ -544,3 +544,72 @@ fn a_palm_on_a_face_the_camera_does_not_see_is_near_the_solid_not_the_points_see
         "{partial_terms:?}"
     );
 }
+
+/// Index of the right arm's wrist pitch and shoulder pitch in the 26 joints.
+const RIGHT_WRIST_PITCH: usize = 12;
+const RIGHT_SHOULDER_PITCH: usize = 7;
+
+#[test]
+fn palms_tilted_off_level_or_at_different_heights_score_below_the_level_pair_when_weighted() {
+    let model = model();
+    let level = good_grasp(&model);
+    let mut tilted = level;
+    tilted[RIGHT_WRIST_PITCH] -= 0.3;
+    let mut uneven = level;
+    uneven[RIGHT_SHOULDER_PITCH] += 0.08;
+    let samples = [sample(tilted), sample(uneven), sample(level)];
+    // The weights of the training-split experiment (off as shipped).
+    let config = RankConfig {
+        tilt_weight: 5.0,
+        height_gap_weight_per_m: 20.0,
+        ..RankConfig::default()
+    };
+    let ranked = rank(&model, &box_cloud(), &samples, &config).expect("config");
+    assert!(ranked.iter().all(RankedCandidate::accepted), "{ranked:#?}");
+    assert_eq!(ranked[0].sample, 2, "the level pair first: {ranked:#?}");
+    let terms = |index: usize| {
+        ranked
+            .iter()
+            .find(|c| c.sample == index)
+            .and_then(|c| c.terms)
+            .expect("measured")
+    };
+    let tilt = |t: &RankTerms| t.palm_normal_z[0].abs().max(t.palm_normal_z[1].abs());
+    assert!(tilt(&terms(2)) < 0.02, "{:?}", terms(2).palm_normal_z);
+    assert!(
+        terms(2).palm_height_gap_m < 0.005,
+        "{}",
+        terms(2).palm_height_gap_m
+    );
+    assert!(tilt(&terms(0)) > 0.1, "{:?}", terms(0).palm_normal_z);
+    assert!(
+        terms(1).palm_height_gap_m > 0.01,
+        "{}",
+        terms(1).palm_height_gap_m
+    );
+    // The penalty is exactly each weight times its term: the same candidates ranked without
+    // the two weights (the shipped ranking) score higher by that much.
+    let plain = rank(&model, &box_cloud(), &samples, &RankConfig::default()).expect("config");
+    assert!(plain.iter().all(|c| c.score > f64::NEG_INFINITY));
+    for candidate in &ranked {
+        let t = candidate.terms.expect("measured");
+        let without = plain
+            .iter()
+            .find(|c| c.sample == candidate.sample)
+            .expect("same samples")
+            .score;
+        let penalty =
+            config.tilt_weight * tilt(&t) + config.height_gap_weight_per_m * t.palm_height_gap_m;
+        assert!(
+            (without - penalty - candidate.score).abs() < 1e-9,
+            "sample {}: {without} - {penalty} != {}",
+            candidate.sample,
+            candidate.score
+        );
+    }
+    let negative = RankConfig {
+        tilt_weight: -1.0,
+        ..RankConfig::default()
+    };
+    assert!(negative.validate().is_err());
+}
