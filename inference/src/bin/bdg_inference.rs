@@ -58,7 +58,8 @@ struct Args {
     /// Sampler: ddim-S (deterministic, S steps) or ddpm (ancestral); default ddim-20.
     #[arg(long, value_name = "S")]
     sampler: Option<String>,
-    /// Candidates per cloud, 1..=16; default 16.
+    /// Candidates sampled and ranked per cloud, 1..=64 (the best 16 go into the set); default
+    /// 16.
     #[arg(long, value_name = "K")]
     candidates: Option<usize>,
     /// Seed of the sampler's noise; default 0.

@@ -12,6 +12,11 @@ use crate::error::InferenceError;
 use crate::model::Sampler;
 use crate::rank::RankConfig;
 
+/// Most candidates sampled per cloud: the ranking's best [`MAX_GRASPS`] of them go into the
+/// set. Sampling and ranking cost grows with the count (DDIM-20: 12 ms for 16, 47 ms for 64 on
+/// this project's 2-core machine, README).
+pub const MAX_SAMPLES: usize = 4 * MAX_GRASPS;
+
 /// What makes a cloud's candidates: one switch, so the baseline is the same serving pipeline
 /// (gate, cloud checks, ranking, GraspSet) with only the synthesis swapped.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -97,7 +102,8 @@ pub struct ServeConfig {
     pub model: Option<PathBuf>,
     /// `ddim-S` (deterministic, S steps) or `ddpm` (ancestral, every step).
     pub sampler: String,
-    /// Candidates sampled per cloud, 1..=16 (a GraspSet holds 16).
+    /// Candidates sampled and ranked per cloud, 1..=[`MAX_SAMPLES`]; the best
+    /// [`MAX_GRASPS`] go into the set (a GraspSet holds 16).
     pub candidates: usize,
     /// Seed of the sampler's noise and the cloud's resampling (one generator per process).
     pub seed: u64,
@@ -134,9 +140,10 @@ impl ServeConfig {
     /// Every value usable.
     pub fn validate(&self) -> Result<(), InferenceError> {
         self.sampler()?;
-        if !(1..=MAX_GRASPS).contains(&self.candidates) {
+        if !(1..=MAX_SAMPLES).contains(&self.candidates) {
             return Err(InferenceError::Config(format!(
-                "candidates = {} is outside 1..={MAX_GRASPS} (a grasp set holds {MAX_GRASPS})",
+                "candidates = {} is outside 1..={MAX_SAMPLES} (sampled per cloud; the best \
+                 {MAX_GRASPS} go into the set)",
                 self.candidates
             )));
         }
@@ -179,7 +186,7 @@ mod tests {
         for (config, field) in [
             (
                 ServeConfig {
-                    candidates: 17,
+                    candidates: MAX_SAMPLES + 1,
                     ..ServeConfig::default()
                 },
                 "candidates",

@@ -12,6 +12,7 @@ use shm_schema::{
 };
 
 use super::analytic::{analytic_sample, single_hand_sample};
+use super::config::MAX_SAMPLES;
 use crate::model::{GraspModel, Sample, Sampler, MIN_CLOUD_POINTS};
 use crate::rank::Ranker;
 
@@ -138,8 +139,8 @@ impl std::fmt::Debug for Synthesiser<'_> {
 
 impl<'a> Synthesiser<'a> {
     /// The learned synthesis. `model` is the loaded network, or why it could not be loaded
-    /// (every answer is then flagged [`GraspSetReason::ModelUnavailable`]). `candidates` is
-    /// capped at [`MAX_GRASPS`].
+    /// (every answer is then flagged [`GraspSetReason::ModelUnavailable`]). `candidates` (drawn
+    /// per cloud) is capped at [`MAX_SAMPLES`]; the best [`MAX_GRASPS`] are offered.
     pub fn new(
         model: Result<GraspModel, String>,
         ranker: Ranker<'a>,
@@ -151,7 +152,7 @@ impl<'a> Synthesiser<'a> {
             method: Method::Ddpm {
                 model,
                 sampler,
-                candidates: candidates.clamp(1, MAX_GRASPS),
+                candidates: candidates.clamp(1, MAX_SAMPLES),
                 rng,
             },
             ranker,

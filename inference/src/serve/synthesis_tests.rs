@@ -399,3 +399,41 @@ fn the_single_hand_baseline_flags_a_cloud_it_cannot_pinch_with_why() {
     assert!(detail.contains("Right-hand pinch"), "{detail}");
     assert!(answer.offered.is_empty());
 }
+
+#[test]
+fn more_samples_than_a_set_holds_are_all_ranked_and_the_best_sixteen_offered() {
+    let robot = RobotModel::own().expect("robot");
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let mut synthesiser = Synthesiser::new(
+        Ok(centred_model(&robot)),
+        ranker,
+        Sampler::Ddim(5),
+        40,
+        ChaCha8Rng::seed_from_u64(3),
+    );
+    let answer = synthesiser.answer(&box_cloud(42));
+    assert_eq!(answer.flagged, None, "{answer:#?}");
+    assert_eq!(answer.sampled, 40);
+    assert_eq!(answer.offered.len(), MAX_GRASPS);
+    // The 16 offered are the ranking's best of the 40: every accepted one scores at least as
+    // much as the next, and the set written from them is what the executor accepts.
+    let accepted = answer.accepted();
+    let scores: Vec<f64> = answer.offered.iter().map(|o| o.score).collect();
+    assert!(
+        scores[..accepted].windows(2).all(|w| w[0] >= w[1]),
+        "{scores:?}"
+    );
+    let set = filled(&answer, 42);
+    assert_eq!(set.count as usize, MAX_GRASPS);
+    shm_schema::validate_grasp_set(&set).expect("executable");
+    // Asking for more than MAX_SAMPLES draws MAX_SAMPLES.
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let mut capped = Synthesiser::new(
+        Ok(centred_model(&robot)),
+        ranker,
+        Sampler::Ddim(5),
+        1000,
+        ChaCha8Rng::seed_from_u64(3),
+    );
+    assert_eq!(capped.answer(&box_cloud(43)).sampled, MAX_SAMPLES);
+}

@@ -502,9 +502,9 @@ mod tests {
         // The shipped configuration runs them as two processes.
         let (shipped, _) = StackConfig::load(None).expect("shipped");
         assert!(!shipped.launch.inference_with_perception);
-        let error = StackConfig::parse_named("[inference]\ncandidates = 40\n", "t.toml")
+        let error = StackConfig::parse_named("[inference]\ncandidates = 65\n", "t.toml")
             .expect_err("too many");
-        assert!(format!("{error:#}").contains("[inference] configuration: candidates = 40"));
+        assert!(format!("{error:#}").contains("[inference] configuration: candidates = 65"));
     }
 
     #[test]
