@@ -67,7 +67,7 @@ pub struct RankConfig {
     pub clearance_cap_m: f64,
     /// Score per unit of the steeper palm normal's vertical component (subtracted; 0 as
     /// shipped). The squeeze presses along the normals, and on the training split the
-    /// in-process trials of sampled grasps that slid had palms tilted 0.10 (median) against
+    /// in-process trials of sampled grasps that slid had palms tilted 0.09 (median) against
     /// 0.06 for those held — but picking by it lost trials through the real processes
     /// (README, "Ranking level palms at one height").
     pub tilt_weight: f64,

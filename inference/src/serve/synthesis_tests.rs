@@ -58,15 +58,26 @@ fn box_cloud(seq: u64) -> Box<ObjectCloud> {
 }
 
 fn synthesiser<'a>(robot: &'a RobotModel, model: Result<GraspModel, String>) -> Synthesiser<'a> {
+    synthesiser_sampling(robot, model, 8)
+}
+
+/// DDIM-5, the default ranking, generator seeded with [`SAMPLING_SEED`], `candidates` per cloud.
+fn synthesiser_sampling<'a>(
+    robot: &'a RobotModel,
+    model: Result<GraspModel, String>,
+    candidates: usize,
+) -> Synthesiser<'a> {
     let ranker = Ranker::new(robot, RankConfig::default()).expect("rank config");
     Synthesiser::new(
         model,
         ranker,
         Sampler::Ddim(5),
-        8,
-        ChaCha8Rng::seed_from_u64(3),
+        candidates,
+        ChaCha8Rng::seed_from_u64(SAMPLING_SEED),
     )
 }
+
+const SAMPLING_SEED: u64 = 3;
 
 fn filled(answer: &Answer, cloud_seq: u64) -> Box<GraspSet> {
     let mut set = Box::new(GraspSet::zeroed());
@@ -403,37 +414,43 @@ fn the_single_hand_baseline_flags_a_cloud_it_cannot_pinch_with_why() {
 #[test]
 fn more_samples_than_a_set_holds_are_all_ranked_and_the_best_sixteen_offered() {
     let robot = RobotModel::own().expect("robot");
-    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
-    let mut synthesiser = Synthesiser::new(
-        Ok(centred_model(&robot)),
-        ranker,
-        Sampler::Ddim(5),
-        40,
-        ChaCha8Rng::seed_from_u64(3),
-    );
-    let answer = synthesiser.answer(&box_cloud(42));
+    let cloud = box_cloud(42);
+    let answer = synthesiser_sampling(&robot, Ok(centred_model(&robot)), 40).answer(&cloud);
     assert_eq!(answer.flagged, None, "{answer:#?}");
     assert_eq!(answer.sampled, 40);
     assert_eq!(answer.offered.len(), MAX_GRASPS);
-    // The 16 offered are the ranking's best of the 40: every accepted one scores at least as
-    // much as the next, and the set written from them is what the executor accepts.
-    let accepted = answer.accepted();
-    let scores: Vec<f64> = answer.offered.iter().map(|o| o.score).collect();
+    // The same 40 samples drawn by hand (one generator, the same seed, cloud resampled first)
+    // and ranked: the set holds the ranking's first 16 of all 40, in its order — not the first
+    // 16 drawn, ranked among themselves.
+    let points = &cloud.points_in_torso[..cloud.count as usize];
+    let model = centred_model(&robot);
+    let mut rng = ChaCha8Rng::seed_from_u64(SAMPLING_SEED);
+    let prepared = model.prepare(points, &mut rng).expect("prepared");
+    let samples = model
+        .sample(&prepared, 40, Sampler::Ddim(5), &mut rng)
+        .expect("sampled");
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let best: Vec<[f64; DOF]> = ranker
+        .rank(points, &samples)
+        .iter()
+        .take(MAX_GRASPS)
+        .map(|c| samples[c.sample].joints_rad)
+        .collect();
+    let offered: Vec<[f64; DOF]> = answer.offered.iter().map(|o| o.joints_rad).collect();
+    assert_eq!(offered, best);
+    let from_later_draws = answer.offered.iter().filter(|o| {
+        samples[MAX_GRASPS..]
+            .iter()
+            .any(|s| s.joints_rad == o.joints_rad)
+    });
     assert!(
-        scores[..accepted].windows(2).all(|w| w[0] >= w[1]),
-        "{scores:?}"
+        from_later_draws.count() > 0,
+        "the test needs a pick past the 16th draw"
     );
     let set = filled(&answer, 42);
     assert_eq!(set.count as usize, MAX_GRASPS);
     shm_schema::validate_grasp_set(&set).expect("executable");
     // Asking for more than MAX_SAMPLES draws MAX_SAMPLES.
-    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
-    let mut capped = Synthesiser::new(
-        Ok(centred_model(&robot)),
-        ranker,
-        Sampler::Ddim(5),
-        1000,
-        ChaCha8Rng::seed_from_u64(3),
-    );
+    let mut capped = synthesiser_sampling(&robot, Ok(centred_model(&robot)), 1000);
     assert_eq!(capped.answer(&box_cloud(43)).sampled, MAX_SAMPLES);
 }
