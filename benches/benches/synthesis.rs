@@ -14,14 +14,15 @@ use bdg_inference::checkpoint;
 use bdg_inference::config::{ModelConfig, Preset, TrainConfig};
 use bdg_inference::model::PreparedCloud;
 use bdg_inference::normalise::Normalisation;
-use bdg_inference::rank::{RankConfig, Ranker};
+use bdg_inference::rank::{refined_samples, RankConfig, Ranker, RefineConfig};
+use bdg_inference::serve::Synthesiser;
 use bdg_inference::{GraspModel, Sampler, Trainer, TrainingSet};
 use bdg_model::RobotModel;
 use candle_core::Device;
 use criterion::Criterion;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use shm_schema::DOF;
+use shm_schema::{CloudStatus, ObjectCloud, Zeroable, DOF};
 
 /// A box-like partial cloud of `n` points in front of the robot.
 fn cloud(n: usize, seed: u64) -> Vec<[f32; 3]> {
@@ -75,7 +76,9 @@ fn median_ms(runs: usize, f: impl FnMut()) -> f64 {
 }
 
 /// What `bdg-inference` runs per cloud with the shipped model (the `cpu` preset) and its
-/// defaults: resample + indices, encoder, DDIM-20 of 16 candidates, ranking of the 16.
+/// defaults: resample + indices, encoder, DDIM-20 of 16 candidates, the refinement of the 16
+/// and the ranking of them with their copies; then the whole answer as bdg-inference makes it
+/// (`Synthesiser::answer` on the cloud message).
 fn shipped_network(rng: &mut ChaCha8Rng) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../inference/models/cpu.safetensors");
@@ -110,12 +113,34 @@ fn shipped_network(rng: &mut ChaCha8Rng) {
     let rank = timed_ms(15, || {
         black_box(ranker.rank(&raw, &samples));
     });
+    let refine_config = RefineConfig::default();
+    let refine = timed_ms(15, || {
+        black_box(refined_samples(&robot, &raw, &refine_config, &samples));
+    });
+    let copies = refined_samples(&robot, &raw, &refine_config, &samples);
+    let with_copies: Vec<_> = samples
+        .iter()
+        .cloned()
+        .chain(copies.iter().map(|c| c.sample.clone()))
+        .collect();
+    let rank_all = timed_ms(15, || {
+        black_box(ranker.rank(&raw, &with_copies));
+    });
+    let mut message = Box::new(ObjectCloud::zeroed());
+    message.status = CloudStatus::Valid as u32;
+    message.count = raw.len() as u32;
+    message.points_in_torso[..raw.len()].copy_from_slice(&raw);
+    let (served, _) = checkpoint::load(&path, &Device::Cpu).expect("loaded above");
+    let mut synthesiser = Synthesiser::new(
+        Ok(served),
+        Ranker::new(&robot, RankConfig::default()).expect("rank config"),
+        Sampler::Ddim(20),
+        16,
+        ChaCha8Rng::seed_from_u64(5),
+    )
+    .with_refinement(refine_config.clone());
     let whole = timed_ms(15, || {
-        let prepared = model.prepare(&raw, rng).expect("prepare");
-        let samples = model
-            .sample(&prepared, 16, Sampler::Ddim(20), rng)
-            .expect("sample");
-        black_box(ranker.rank(&raw, &samples));
+        black_box(synthesiser.answer(&message));
     });
     let encoder = &model.config().encoder;
     println!(
@@ -126,6 +151,7 @@ fn shipped_network(rng: &mut ChaCha8Rng) {
         encoder.levels[1].centres,
         encoder.levels[1].neighbours,
     );
+    let rank_all_label = format!("ranking of 16 + {} refined copies", copies.len());
     println!("| stage | median ms | fastest ms |");
     println!("|---|---:|---:|");
     for (stage, (median, fastest)) in [
@@ -133,7 +159,12 @@ fn shipped_network(rng: &mut ChaCha8Rng) {
         ("encoder", encode),
         ("DDIM 20 steps × 16", ddim),
         ("ranking of 16", rank),
-        ("all of it, one call after another (target ≤ 30)", whole),
+        ("refinement of 16", refine),
+        (rank_all_label.as_str(), rank_all),
+        (
+            "the whole answer, as bdg-inference makes it (target ≤ 30)",
+            whole,
+        ),
     ] {
         println!("| {stage} | {median:.1} | {fastest:.1} |");
     }

@@ -16,7 +16,7 @@
 //! tool, never by the ranking).
 use anyhow::{bail, Context};
 use bdg_dataset::trial::{run_trial_observed, TrialLimits};
-use bdg_inference::rank::{RankConfig, RankTerms, Ranker};
+use bdg_inference::rank::{refined_samples, RankConfig, RankTerms, Ranker, RefineConfig};
 use bdg_inference::{checkpoint, Sample, Sampler};
 use bdg_model::grasp::{analytic_grasp, ObjectGeometry};
 use bdg_model::{arm_q, RobotModel};
@@ -94,6 +94,7 @@ fn main() -> anyhow::Result<()> {
     let mut sampler: Sampler = "ddim-20".parse()?;
     let (mut candidates, mut seed, mut trials) = (16usize, 0u64, "accepted".to_string());
     let mut frames = 1usize;
+    let mut refine = false;
     let mut args = std::env::args().skip(1);
     while let Some(arg) = args.next() {
         let mut value = || args.next().with_context(|| format!("{arg} wants a value"));
@@ -104,6 +105,7 @@ fn main() -> anyhow::Result<()> {
             "--seed" => seed = value()?.parse()?,
             "--trials" => trials = value()?,
             "--frame" => frames = value()?.parse()?,
+            "--refine" => refine = true,
             other => bail!("unknown argument {other}"),
         }
     }
@@ -142,6 +144,18 @@ fn main() -> anyhow::Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let prepared = model.prepare(cloud, &mut rng)?;
     let mut samples = model.sample(&prepared, candidates, sampler, &mut rng)?;
+    if refine {
+        let refined = refined_samples(&robot, cloud, &RefineConfig::default(), &samples);
+        for r in refined {
+            let m = r.refinement;
+            println!(
+                "refine #{:02} from #{:02} moved {:?} shift {:+.3}/{:+.3} m turn {:.2}/{:.2} rad kept {:?}",
+                samples.len(), r.from, m.moved, m.shift_m[0], m.shift_m[1], m.turn_rad[0], m.turn_rad[1], m.kept_because
+            );
+            samples.push(r.sample);
+        }
+    }
+    let candidates = samples.len();
     let analytic = analytic_grasp(&robot, &geometry, &config.grasp_rules())
         .map(|g| g.joints_rad)
         .ok();

@@ -211,7 +211,8 @@ fn main() -> Result<()> {
             sampler,
             config.candidates,
             ChaCha8Rng::seed_from_u64(config.seed),
-        ),
+        )
+        .with_refinement(config.refine.clone()),
         Synthesis::Analytic => {
             if config.model.is_some() {
                 eprintln!(

@@ -34,6 +34,7 @@
 mod config;
 mod contact;
 mod hands;
+mod refine;
 
 use bdg_model::grasp::ObjectGeometry;
 use bdg_model::{arm_q, with_fingers_open, IkError, IkParams, RobotModel};
@@ -45,6 +46,7 @@ use crate::model::Sample;
 
 pub use config::RankConfig;
 use hands::{hand_corners, HandCorner};
+pub use refine::{refine_sample, refined_samples, Kept, RefineConfig, RefinedSample, Refinement};
 
 /// Fraction of the cloud's points below the table estimate when the cloud gives no object
 /// geometry (too few points, degenerate): a quantile, not the minimum, so one stray point

@@ -10,7 +10,7 @@ use shm_schema::{Side, MAX_GRASPS};
 
 use crate::error::InferenceError;
 use crate::model::Sampler;
-use crate::rank::RankConfig;
+use crate::rank::{RankConfig, RefineConfig};
 
 /// Most candidates sampled per cloud: the ranking's best [`MAX_GRASPS`] of them go into the
 /// set. Sampling and ranking cost grows with the count (DDIM-20: 12 ms for 16, 47 ms for 64 on
@@ -114,6 +114,8 @@ pub struct ServeConfig {
     pub response_cycles: u64,
     /// The ranking.
     pub rank: RankConfig,
+    /// The refinement of the network's samples before the ranking (`[inference.refine]`).
+    pub refine: RefineConfig,
 }
 
 impl Default for ServeConfig {
@@ -127,6 +129,7 @@ impl Default for ServeConfig {
             max_status_age_ms: 500.0,
             response_cycles: 50,
             rank: RankConfig::default(),
+            refine: RefineConfig::default(),
         }
     }
 }
@@ -158,7 +161,8 @@ impl ServeConfig {
                 "response_cycles = 0: the executor needs at least one cycle to answer".into(),
             ));
         }
-        self.rank.validate()
+        self.rank.validate()?;
+        self.refine.validate()
     }
 }
 
@@ -171,10 +175,14 @@ mod tests {
         let config = ServeConfig::default();
         config.validate().expect("defaults");
         assert_eq!(config.sampler().expect("sampler"), Sampler::Ddim(20));
-        let text = "sampler = \"ddpm\"\ncandidates = 4\n[rank]\nmin_facing_cos = 0.7\n";
+        let text = "sampler = \"ddpm\"\ncandidates = 4\n[rank]\nmin_facing_cos = 0.7\n\
+                    [refine]\nenabled = false\nbelow_top_m = 0.02\n";
         let read: ServeConfig = toml::from_str(text).expect("parses");
         assert_eq!(read.candidates, 4);
         assert_eq!(read.rank.min_facing_cos, 0.7);
+        assert!(config.refine.enabled && !read.refine.enabled);
+        assert_eq!(read.refine.below_top_m, 0.02);
+        read.validate().expect("valid");
         assert_eq!(read.sampler().expect("sampler"), Sampler::Ancestral);
         let back: ServeConfig =
             toml::from_str(&toml::to_string(&read).expect("writes")).expect("reads back");
@@ -204,6 +212,16 @@ mod tests {
                     ..ServeConfig::default()
                 },
                 "max_status_age_ms",
+            ),
+            (
+                ServeConfig {
+                    refine: RefineConfig {
+                        max_turn_rad: f64::NAN,
+                        ..RefineConfig::default()
+                    },
+                    ..ServeConfig::default()
+                },
+                "max_turn_rad",
             ),
         ] {
             let error = config.validate().expect_err(field);

@@ -99,13 +99,19 @@ fn describe(answer: &Answer, set_seq: u64, cloud: &ObjectCloud) -> String {
                 .find_map(|o| o.rejection.as_deref())
                 .map_or(String::new(), |why| format!("; the best rejected: {why}"));
             format!(
-                "{head}: {} sampled in {:.0} ms, ranked in {:.1} ms: {} accepted, best score \
-                 {:.3}{rejected}",
+                "{head}: {} sampled in {:.0} ms, {} refined copies, refined and ranked in {:.1} \
+                 ms: {} accepted, best score {:.3}{}{rejected}",
                 answer.sampled,
                 answer.sample_time.as_secs_f64() * 1e3,
+                answer.refined,
                 answer.rank_time.as_secs_f64() * 1e3,
                 answer.accepted(),
-                answer.offered.first().map_or(f64::NAN, |o| o.score)
+                answer.offered.first().map_or(f64::NAN, |o| o.score),
+                if answer.offered.first().is_some_and(|o| o.refined) {
+                    " (refined)"
+                } else {
+                    ""
+                }
             )
         }
     }

@@ -14,7 +14,7 @@ use shm_schema::{
 use super::analytic::{analytic_sample, single_hand_sample};
 use super::config::MAX_SAMPLES;
 use crate::model::{GraspModel, Sample, Sampler, MIN_CLOUD_POINTS};
-use crate::rank::Ranker;
+use crate::rank::{refined_samples, RankedCandidate, Ranker, RefineConfig, RefinedSample};
 
 /// A candidate as it goes into the set: finite and inside the joint limits.
 #[derive(Debug, Clone, PartialEq)]
@@ -29,6 +29,8 @@ pub struct Offered {
     pub clipped: bool,
     /// Why the ranking rejected it.
     pub rejection: Option<String>,
+    /// Whether it is a sample's refined copy ([`crate::rank::refine_sample`]).
+    pub refined: bool,
 }
 
 /// The answer to one cloud.
@@ -40,9 +42,11 @@ pub struct Answer {
     pub offered: Vec<Offered>,
     /// Candidates sampled.
     pub sampled: usize,
+    /// Refined copies ranked beside them.
+    pub refined: usize,
     /// Time spent encoding and sampling.
     pub sample_time: Duration,
-    /// Time spent ranking.
+    /// Time spent refining and ranking.
     pub rank_time: Duration,
 }
 
@@ -52,6 +56,7 @@ impl Answer {
             flagged: Some((reason, detail)),
             offered: Vec::new(),
             sampled: 0,
+            refined: 0,
             sample_time: Duration::ZERO,
             rank_time: Duration::ZERO,
         }
@@ -113,6 +118,8 @@ enum Method {
 pub struct Synthesiser<'a> {
     method: Method,
     ranker: Ranker<'a>,
+    /// How the network's samples are refined before the ranking (None: not refined).
+    refine: Option<RefineConfig>,
 }
 
 impl std::fmt::Debug for Synthesiser<'_> {
@@ -156,7 +163,17 @@ impl<'a> Synthesiser<'a> {
                 rng,
             },
             ranker,
+            refine: None,
         }
+    }
+
+    /// The same, with every sample's refined copy ranked beside it when `config.enabled`
+    /// ([`crate::rank::refine_sample`]): a copy the ranking accepts takes its sample's place.
+    /// The baselines' candidates are not refined (they are the analytic rule's own poses).
+    pub fn with_refinement(mut self, config: RefineConfig) -> Self {
+        let learned = matches!(self.method, Method::Ddpm { .. });
+        self.refine = (config.enabled && learned).then_some(config);
+        self
     }
 
     /// The "without DDPM" baseline: for each cloud one candidate, the analytic grasp of its
@@ -168,6 +185,7 @@ impl<'a> Synthesiser<'a> {
                 rules: ranker.config().grasp_rules(),
             },
             ranker,
+            refine: None,
         }
     }
 
@@ -182,6 +200,7 @@ impl<'a> Synthesiser<'a> {
                 side,
             },
             ranker,
+            refine: None,
         }
     }
 
@@ -268,23 +287,34 @@ impl<'a> Synthesiser<'a> {
                 valid: true,
                 clipped: sample.clipped > 0,
                 rejection: None,
+                refined: false,
             }],
             sampled: 1,
+            refined: 0,
             sample_time,
             rank_time: Duration::ZERO,
         }
     }
 
-    /// Rank `samples` and keep what may be published, best first, flagging the set when none
-    /// was accepted.
+    /// Refine `samples` (when configured), rank them with their refined copies, and keep what
+    /// may be published, best first, flagging the set when none was accepted.
     fn rank(&self, points: &[[f32; 3]], samples: &[Sample], sample_time: Duration) -> Answer {
         let started = Instant::now();
-        let ranked = self.ranker.rank(points, samples);
+        let refined = match &self.refine {
+            Some(config) => refined_samples(self.ranker.robot(), points, config, samples),
+            None => Vec::new(),
+        };
+        let all: Vec<Sample> = samples
+            .iter()
+            .cloned()
+            .chain(refined.iter().map(|r| r.sample.clone()))
+            .collect();
+        let ranked = without_superseded(self.ranker.rank(points, &all), samples.len(), &refined);
         let rank_time = started.elapsed();
         let offered: Vec<Offered> = ranked
             .iter()
             .filter_map(|candidate| {
-                let sample = &samples[candidate.sample];
+                let sample = &all[candidate.sample];
                 // Only what the executor's own goal check passes leaves the process: a
                 // non-finite or unclipped vector is dropped, never published.
                 let publishable = sample.invalid.is_none()
@@ -296,6 +326,7 @@ impl<'a> Synthesiser<'a> {
                     valid: candidate.accepted(),
                     clipped: sample.clipped > 0,
                     rejection: candidate.rejection.clone(),
+                    refined: candidate.sample >= samples.len(),
                 })
             })
             .take(MAX_GRASPS)
@@ -330,10 +361,34 @@ impl<'a> Synthesiser<'a> {
             flagged,
             offered,
             sampled: samples.len(),
+            refined: refined.len(),
             sample_time,
             rank_time,
         }
     }
+}
+
+/// `ranked` (over the samples, `sampled` of them, then their refined copies `refined`) less
+/// every sample whose refined copy the ranking accepted: the refined pose replaces it, and the
+/// sample stays only where its refinement cannot be run (a lowered hand in the table beside a
+/// flat box, say).
+fn without_superseded(
+    ranked: Vec<RankedCandidate>,
+    sampled: usize,
+    refined: &[RefinedSample],
+) -> Vec<RankedCandidate> {
+    let mut superseded = vec![false; sampled];
+    for candidate in &ranked {
+        if candidate.accepted() && candidate.sample >= sampled {
+            if let Some(copy) = refined.get(candidate.sample - sampled) {
+                superseded[copy.from] = true;
+            }
+        }
+    }
+    ranked
+        .into_iter()
+        .filter(|c| c.sample >= sampled || !superseded[c.sample])
+        .collect()
 }
 
 /// The cloud's points, or the flagged answer when it cannot be grasped from: flagged by

@@ -12,7 +12,7 @@ use shm_schema::{source, Side, Zeroable};
 use super::*;
 use crate::config::ModelConfig;
 use crate::normalise::{Normalisation, MIN_JOINT_STD_RAD};
-use crate::rank::RankConfig;
+use crate::rank::{RankConfig, RefineConfig};
 
 fn box_geometry() -> ObjectGeometry {
     ObjectGeometry::upright_box(Vector3::new(0.45, 0.0, 0.125), [0.30, 0.40, 0.25], 0.0)
@@ -23,6 +23,11 @@ fn centred_model(robot: &RobotModel) -> GraspModel {
     let goal = analytic_grasp(robot, &box_geometry(), &GraspRules::default())
         .expect("graspable")
         .joints_rad;
+    centred_on(goal)
+}
+
+/// A random-weight network whose samples land within about 0.01 rad of `goal`.
+fn centred_on(goal: [f64; DOF]) -> GraspModel {
     let normalisation = Normalisation {
         cloud_centre_m: [0.45, 0.0, 0.125],
         cloud_scale_m: 0.3,
@@ -453,4 +458,83 @@ fn more_samples_than_a_set_holds_are_all_ranked_and_the_best_sixteen_offered() {
     // Asking for more than MAX_SAMPLES draws MAX_SAMPLES.
     let mut capped = synthesiser_sampling(&robot, Ok(centred_model(&robot)), 1000);
     assert_eq!(capped.answer(&box_cloud(43)).sampled, MAX_SAMPLES);
+}
+
+/// The wrist pitches of the two arms in the 26-vector.
+const WRIST_PITCHES: [usize; 2] = [5, 12];
+
+#[test]
+fn a_refined_copy_the_ranking_accepts_takes_its_samples_place_and_none_is_made_when_off() {
+    let robot = RobotModel::own().expect("robot");
+    // The network's misses: palms 5 cm short of the faces, both wrists pitched down 0.3 rad.
+    let rules = GraspRules {
+        clearance_m: 0.05,
+        ..GraspRules::default()
+    };
+    let mut tilted = analytic_grasp(&robot, &box_geometry(), &rules)
+        .expect("reachable")
+        .joints_rad;
+    for joint in WRIST_PITCHES {
+        tilted[joint] -= 0.3;
+    }
+    let steepest_normal_z = |q: &[f64; DOF]| {
+        Side::BOTH
+            .iter()
+            .map(|&side| {
+                let palm = robot.arm(side).palm_pose(&bdg_model::arm_q(side, q));
+                (palm.rotation * Vector3::z()).z.abs()
+            })
+            .fold(0.0, f64::max)
+    };
+    let cloud = box_cloud(5);
+
+    let plain = synthesiser(&robot, Ok(centred_on(tilted))).answer(&cloud);
+    assert_eq!(plain.refined, 0);
+    assert!(plain.offered.iter().all(|o| !o.refined));
+    assert!(steepest_normal_z(&plain.offered[0].joints_rad) > 0.15);
+
+    let answer = synthesiser(&robot, Ok(centred_on(tilted)))
+        .with_refinement(RefineConfig::default())
+        .answer(&cloud);
+    assert_eq!(answer.flagged, None, "{answer:#?}");
+    assert_eq!(answer.sampled, 8);
+    assert_eq!(answer.refined, 8, "every sample's palms moved");
+    let best = &answer.offered[0];
+    assert!(best.refined && best.valid, "{best:#?}");
+    assert!(steepest_normal_z(&best.joints_rad) < 0.012);
+    // Each accepted copy removed its sample from the set, and only that.
+    let accepted_copies = answer
+        .offered
+        .iter()
+        .filter(|o| o.refined && o.valid)
+        .count();
+    assert!(accepted_copies >= 1);
+    assert_eq!(
+        answer.offered.len(),
+        answer.sampled + answer.refined - accepted_copies,
+        "{answer:#?}"
+    );
+    assert!(shm_schema::validate_grasp_set(&filled(&answer, 5)).is_ok());
+
+    // Switched off (the no_refine variant), or for the analytic baseline: no copies.
+    let off = RefineConfig {
+        enabled: false,
+        ..RefineConfig::default()
+    };
+    let unrefined = synthesiser(&robot, Ok(centred_on(tilted)))
+        .with_refinement(off)
+        .answer(&cloud);
+    assert_eq!(
+        unrefined,
+        Answer {
+            sample_time: unrefined.sample_time,
+            rank_time: unrefined.rank_time,
+            ..plain
+        }
+    );
+    let ranker = Ranker::new(&robot, RankConfig::default()).expect("rank config");
+    let baseline = Synthesiser::analytic(ranker)
+        .with_refinement(RefineConfig::default())
+        .answer(&cloud);
+    assert_eq!(baseline.refined, 0);
 }

@@ -51,6 +51,8 @@ pub struct Variant {
     pub candidates: Option<usize>,
     /// Where the grasp comes from instead of `[inference] synthesis`.
     pub synthesis: Option<Synthesis>,
+    /// Whether the samples are refined instead of `[inference.refine] enabled`.
+    pub refine: Option<bool>,
     /// Another checkpoint shipped beside the default one (a file name in `inference/models/`)
     /// instead of the evaluation's model.
     pub model_file: Option<&'static str>,
@@ -72,6 +74,7 @@ const fn variant(name: &'static str, about: &'static str) -> Variant {
         sampler: None,
         candidates: None,
         synthesis: None,
+        refine: None,
         model_file: None,
         single_hand: None,
         full_observation: false,
@@ -87,7 +90,14 @@ pub const PAPER_SIZE_MODEL: &str = "cpu-paper.safetensors";
 
 /// Every variant, in table order.
 pub const VARIANTS: &[Variant] = &[
-    variant("full", "the full system: single view, DDIM-20, best of 16, every stage"),
+    variant("full", "the full system: single view, DDIM-20, samples refined, best of 16, every stage"),
+    Variant {
+        refine: Some(false),
+        ..variant(
+            "no_refine",
+            "without the refinement: the samples ranked as the network made them (palms not moved onto the faces seen)",
+        )
+    },
     Variant {
         stages_off: &["squeeze"],
         ..variant("no_squeeze", "without arm squeezing")
@@ -253,6 +263,9 @@ impl Variant {
         if let Some(synthesis) = self.synthesis {
             config.inference.synthesis = synthesis;
         }
+        if let Some(refine) = self.refine {
+            config.inference.refine.enabled = refine;
+        }
         if let Some(side) = self.single_hand {
             config.use_single_hand(side);
         }
@@ -355,6 +368,13 @@ mod tests {
             .apply_to_config(&mut config, 7)
             .unwrap();
         assert_eq!(config.inference.candidates, 1);
+        assert!(base.inference.refine.enabled);
+        let mut config = base.clone();
+        by_name("no_refine")
+            .unwrap()
+            .apply_to_config(&mut config, 7)
+            .unwrap();
+        assert!(!config.inference.refine.enabled);
         // A switch the shipped configuration leaves off, switched on by its variant only.
         assert!(!base.executor.lift_slip_recovery);
         let mut config = base.clone();

@@ -546,6 +546,7 @@ fn a_palm_on_a_face_the_camera_does_not_see_is_near_the_solid_not_the_points_see
 }
 
 /// Index of the right arm's wrist pitch and shoulder pitch in the 26 joints.
+const LEFT_WRIST_PITCH: usize = 5;
 const RIGHT_WRIST_PITCH: usize = 12;
 const RIGHT_SHOULDER_PITCH: usize = 7;
 
@@ -613,3 +614,5 @@ fn palms_tilted_off_level_or_at_different_heights_score_below_the_level_pair_whe
     };
     assert!(negative.validate().is_err());
 }
+
+mod refine;
