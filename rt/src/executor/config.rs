@@ -247,7 +247,7 @@ impl Default for ExecutorConfig {
             load_check_cycles: 3,
             load_min_held_apart_m: 0.015,
             load_relax_fraction: 0.85,
-            load_grip_kept_fraction: 0.8,
+            load_grip_kept_fraction: 0.7,
             load_min_rise_fraction: 0.68,
             slip_recovery: true,
             lift_slip_recovery: false,
