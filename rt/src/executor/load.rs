@@ -400,7 +400,10 @@ mod tests {
             panic!("expected NoLoad, got {verdict:?}");
         };
         assert_eq!(reason.code(), ReasonCode::NoLoadSlid);
-        assert!((reason.limit - ExecutorConfig::default().load_grip_kept_fraction * 0.052).abs() < 1e-12);
+        assert!(
+            (reason.limit - ExecutorConfig::default().load_grip_kept_fraction * 0.052).abs()
+                < 1e-12
+        );
         // A carried ball loosens a little as it settles (95 → 90 mm): no slide.
         let settled = LoadEvidence {
             held_apart_m: 0.090,

@@ -143,14 +143,7 @@ fn a_palm_over_the_top_or_low_on_the_face_is_put_under_the_top() {
 #[test]
 fn a_palm_on_a_ball_is_put_at_its_equator_facing_its_centre() {
     let model = model();
-    let ball = ObjectGeometry {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.12),
-        support_z_m: 0.0,
-        top_z_m: 0.24,
-        yaw_rad: 0.0,
-        half_extent_m: [0.12; 2],
-        profile: bdg_model::grasp::Profile::Ball { radius_m: 0.12 },
-    };
+    let ball = ObjectGeometry::ball(Vector3::new(0.45, 0.0, 0.12), 0.12).expect("ball");
     let mut q = analytic_grasp(&model, &ball, &GraspRules::default())
         .expect("the ball is graspable")
         .joints_rad;

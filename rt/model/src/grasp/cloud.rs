@@ -147,16 +147,7 @@ impl ObjectGeometry {
 
         if let Some((centre, radius_m, rms)) = fit_sphere(&points) {
             if rms < BALL_FIT_RMS_FRACTION * radius_m && radius_m < 2.0 * height {
-                let geometry = ObjectGeometry {
-                    centroid_in_torso: centre,
-                    support_z_m: centre.z - radius_m,
-                    top_z_m: centre.z + radius_m,
-                    yaw_rad: 0.0,
-                    half_extent_m: [radius_m; 2],
-                    profile: Profile::Ball { radius_m },
-                };
-                geometry.validate()?;
-                return Ok(geometry);
+                return ObjectGeometry::ball(centre, radius_m);
             }
         }
 

@@ -116,6 +116,20 @@ impl ObjectGeometry {
         Self::of_box(centre_in_torso, &rotation, size_m)
     }
 
+    /// A ball of `radius_m` centred at `centre_in_torso`, standing on its lowest point.
+    pub fn ball(centre_in_torso: Vector3<f64>, radius_m: f64) -> Result<Self, GeometryError> {
+        let geometry = ObjectGeometry {
+            centroid_in_torso: centre_in_torso,
+            support_z_m: centre_in_torso.z - radius_m,
+            top_z_m: centre_in_torso.z + radius_m,
+            yaw_rad: 0.0,
+            half_extent_m: [radius_m; 2],
+            profile: Profile::Ball { radius_m },
+        };
+        geometry.validate()?;
+        Ok(geometry)
+    }
+
     /// The geometry of the object in a simulator (or motion-capture) report. A box is taken
     /// at whatever orientation it has (its footprint is the smallest rectangle around its
     /// corners seen from above); a round object is taken as upright.

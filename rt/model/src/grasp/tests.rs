@@ -128,14 +128,7 @@ fn each_tilts_palm_height_puts_the_thumb_just_over_the_top_edge() {
 #[test]
 fn a_balls_palms_are_at_its_centre_height_and_its_fingers_curl() {
     let rules = GraspRules::default();
-    let geometry = ObjectGeometry {
-        centroid_in_torso: Vector3::new(0.45, 0.0, 0.15),
-        support_z_m: 0.0,
-        top_z_m: 0.30,
-        yaw_rad: 0.0,
-        half_extent_m: [0.15; 2],
-        profile: Profile::Ball { radius_m: 0.15 },
-    };
+    let geometry = ObjectGeometry::ball(Vector3::new(0.45, 0.0, 0.15), 0.15).expect("ball");
     let [left, right] = palm_poses(&geometry, &rules);
     for palm in [left, right] {
         assert!((palm.translation.vector.z - 0.15).abs() < 1e-12);
