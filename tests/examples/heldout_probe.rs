@@ -4,13 +4,16 @@
 //! ```sh
 //! cargo run --release -p bdg_tests --example heldout_probe -- --scene FILE.toml
 //!     [--sampler ddim-20] [--candidates 16] [--seed 0] [--trials all|accepted|top|none]
+//!     [--refine]
 //! ```
 //!
 //! Renders the head camera's first frame, perceives it, samples the candidates exactly as
 //! bdg-inference does (one generator seeded with `--seed`, the cloud's resampling and then the
 //! sampler drawing from it), ranks them with the default `RankConfig`, and prints each
 //! candidate's terms, score and rejection, and the analytic grasp of the cloud's geometry on the
-//! same terms. `--trials` then runs candidates through the in-process lock-step trial
+//! same terms; `--refine` adds each sample's refined copy (`rank::refine_sample`, numbered after
+//! the samples; the probe ranks copies and samples together, without the serving rule that a
+//! copy accepted replaces its sample). `--trials` then runs candidates through the in-process lock-step trial
 //! (`bdg_dataset::trial`) and prints each outcome, judged by the simulator's truth, with where
 //! the palms were against the object when the lift began (the truth is read here, by the
 //! tool, never by the ranking).
