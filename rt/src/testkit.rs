@@ -18,6 +18,10 @@
 //! - with [`FakeRobot::jammed`] set, blocked palms are caught on something that stays down: they
 //!   do not rise, nor does the object, and the arms' torques read a large pull down on them, as
 //!   palms wedged under a table edge do;
+//! - [`FakeRobot::rise_lag_fraction`] makes a blocked palm rise only part of what its command
+//!   does, as the lower palm under an object that turned in the grip;
+//!   [`FakeRobot::rise_follow_fraction`] makes it catch up with its command's rise slowly, as
+//!   a palm lagging a harder squeeze's lift does;
 //! - [`FakeRobot::drop_object`] lets it fall out; [`FakeRobot::finger_drag_n`] adds a force to
 //!   every closing finger, as an object sliding down through the fingers drags them (a slip).
 
@@ -85,6 +89,12 @@ pub struct FakeRobot {
     pub pinched_by: Option<Side>,
     /// Blocked palms are caught on something that stays down (see the module doc).
     pub jammed: bool,
+    /// Per hand, the part of its command's rise a blocked palm falls short by (0: none).
+    pub rise_lag_fraction: [f64; 2],
+    /// The part of the gap to its command's rise a blocked palm closes each cycle (1: at once).
+    pub rise_follow_fraction: f64,
+    /// How far each blocked palm has followed its command's rise, m.
+    followed_rise_m: [f64; 2],
     blocked: [bool; 2],
     /// Per blocked palm: its measured pose when it was blocked and its command's height then,
     /// m (it follows the command's rise from there).
@@ -110,6 +120,9 @@ impl FakeRobot {
             finger_drag_n: 0.0,
             pinched_by: None,
             jammed: false,
+            rise_lag_fraction: [0.0; 2],
+            rise_follow_fraction: 1.0,
+            followed_rise_m: [0.0; 2],
             blocked: [false; 2],
             block_reference: [None; 2],
             grip_z_m: None,
@@ -170,10 +183,16 @@ impl FakeRobot {
                     .model
                     .arm(side)
                     .palm_pose(&arm_q(side, &self.position_rad));
-                let (at_block, z_at_block) =
-                    *self.block_reference[side.index()].get_or_insert((measured, palm.z));
+                let reference = &mut self.block_reference[side.index()];
+                if reference.is_none() {
+                    self.followed_rise_m[side.index()] = 0.0;
+                }
+                let (at_block, z_at_block) = *reference.get_or_insert((measured, palm.z));
+                let rise_m = (palm.z - z_at_block) * (1.0 - self.rise_lag_fraction[side.index()]);
+                let followed_m = &mut self.followed_rise_m[side.index()];
+                *followed_m += self.rise_follow_fraction * (rise_m - *followed_m);
                 let mut target = at_block;
-                target.translation.vector.z += palm.z - z_at_block;
+                target.translation.vector.z += *followed_m;
                 self.track_palm(side, &target);
             }
             for index in side.hand() {

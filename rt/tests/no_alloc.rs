@@ -312,7 +312,7 @@ impl LockStep {
 fn lock_step_cycles_through_a_whole_grasp_allocate_nothing() {
     let model = RobotModel::own().expect("own model");
     let goal = hug_goal(&model);
-    // The lift's slip recovery (off as shipped) on, so its path is measured too.
+    // The lift's slip recovery on (as shipped), so its path is measured too.
     let config = ExecutorConfig {
         lift_slip_recovery: true,
         ..ExecutorConfig::default()
@@ -450,6 +450,7 @@ fn lock_step_cycles_of_a_one_hand_grasp_allocate_nothing() {
     let mut config = ExecutorConfig {
         hands: HandsInUse::Right,
         slip_recovery: false,
+        lift_slip_recovery: false,
         ..ExecutorConfig::default()
     };
     config.stages.squeeze = false;

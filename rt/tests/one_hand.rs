@@ -17,6 +17,7 @@ fn right_hand_only() -> ExecutorConfig {
     let mut config = ExecutorConfig {
         hands: HandsInUse::Right,
         slip_recovery: false,
+        lift_slip_recovery: false,
         ..ExecutorConfig::default()
     };
     config.stages.squeeze = false;

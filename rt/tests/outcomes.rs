@@ -89,6 +89,70 @@ fn palms_that_stay_stuck_in_the_lift_carry_nothing_whatever_they_feel() {
 }
 
 #[test]
+fn the_palms_midpoint_decides_the_rise_so_an_object_turned_in_the_grip_still_counts() {
+    let config = ExecutorConfig::default();
+    let least_m = config.load_min_rise_fraction * config.lift_height_m;
+    // The left palm under an object that turned in the grip rises half the lift, the right
+    // the whole of it: the lower palm alone is under the least rise, their midpoint is not.
+    let mut rig = Rig::with_object(config, FakeObject::DEFAULT_BOX);
+    rig.robot.rise_lag_fraction = [0.5, 0.0];
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Done));
+    let rose_m = rig.status().palms_rose_m;
+    assert!(
+        (rose_m - 0.75 * config.lift_height_m).abs() < 0.005,
+        "rose {rose_m} m"
+    );
+    assert!(0.5 * config.lift_height_m < least_m && rose_m > least_m);
+    // Both palms held back as far: the midpoint is down too, whatever the higher palm does.
+    for lag in [[0.5, 0.5], [0.6, 0.3]] {
+        let mut rig = Rig::with_object(config, FakeObject::DEFAULT_BOX);
+        rig.robot.rise_lag_fraction = lag;
+        assert_eq!(
+            end_of_grasp(&mut rig),
+            Some(ExecutorState::Failed),
+            "{lag:?}"
+        );
+        let fault = rig.executor.fault();
+        assert_eq!(
+            fault.code(),
+            ReasonCode::NoLoadNotRaised,
+            "{lag:?}: {fault}"
+        );
+        let expected_m = (1.0 - 0.5 * (lag[0] + lag[1])) * config.lift_height_m;
+        assert!((fault.value - expected_m).abs() < 0.005, "{lag:?}: {fault}");
+    }
+}
+
+#[test]
+fn the_rise_is_judged_once_the_palms_have_caught_up_with_the_lift() {
+    // Blocked palms that close 1 % of the gap to their command's rise a cycle lag the lift by
+    // centimetres and still rise 0.5 mm a cycle with 5 cm to go: judged then they would not
+    // have risen enough; judged at rest, they have.
+    let config = ExecutorConfig::default();
+    assert!(config.lift_settle_motion_m < 0.0005);
+    let mut rig = Rig::with_object(config, FakeObject::DEFAULT_BOX);
+    rig.robot.rise_follow_fraction = 0.01;
+    assert_eq!(
+        end_of_grasp(&mut rig),
+        Some(ExecutorState::Done),
+        "{}",
+        rig.executor.fault()
+    );
+    let rose_m = rig.status().palms_rose_m;
+    let least_m = config.load_min_rise_fraction * config.lift_height_m;
+    assert!(rose_m > least_m, "rose {rose_m} m");
+    // The same palms judged while they still move 0.5 mm a cycle fall short.
+    let hasty = ExecutorConfig {
+        lift_settle_motion_m: 0.0005,
+        ..config
+    };
+    let mut rig = Rig::with_object(hasty, FakeObject::DEFAULT_BOX);
+    rig.robot.rise_follow_fraction = 0.01;
+    assert_eq!(end_of_grasp(&mut rig), Some(ExecutorState::Failed));
+    assert_eq!(rig.executor.fault().code(), ReasonCode::NoLoadNotRaised);
+}
+
+#[test]
 fn a_load_that_slips_out_in_the_hold_is_lost_within_the_check_cycles() {
     let config = ExecutorConfig::default();
     let mut rig = Rig::with_object(config, FakeObject::DEFAULT_BOX);

@@ -31,12 +31,11 @@ fn holding(config: ExecutorConfig) -> Rig {
     cycles_into(config, ExecutorState::Hold, 10)
 }
 
-/// The shipped configuration with the lift's slip recovery on (off as shipped).
+/// The shipped configuration, the lift's slip recovery on as shipped (the tests of it say so).
 fn with_lift_slip_recovery() -> ExecutorConfig {
-    ExecutorConfig {
-        lift_slip_recovery: true,
-        ..ExecutorConfig::default()
-    }
+    let config = ExecutorConfig::default();
+    assert!(config.lift_slip_recovery);
+    config
 }
 
 /// A rig lifting the default box, `cycles` cycles into the lift.
@@ -52,6 +51,16 @@ fn commanded_palm_z_m(command: &[f64; DOF]) -> f64 {
         .palm_pose(&arm_q(Side::Left, command))
         .translation
         .z
+}
+
+/// Sideways position of the commanded left palm in the torso frame, m.
+fn commanded_left_palm_y_m(command: &[f64; DOF]) -> f64 {
+    let model = RobotModel::own().expect("own model");
+    model
+        .arm(Side::Left)
+        .palm_pose(&arm_q(Side::Left, command))
+        .translation
+        .y
 }
 
 /// Distance between the commanded palms, m.
@@ -265,9 +274,11 @@ fn a_lift_that_keeps_slipping_spends_its_own_budget_then_rises_and_the_hold_keep
 }
 
 #[test]
-fn with_lift_slip_recovery_off_as_shipped_the_same_drag_in_the_lift_moves_nothing_inward() {
-    let config = ExecutorConfig::default();
-    assert!(!config.lift_slip_recovery);
+fn with_lift_slip_recovery_off_the_same_drag_in_the_lift_moves_nothing_inward() {
+    let config = ExecutorConfig {
+        lift_slip_recovery: false,
+        ..ExecutorConfig::default()
+    };
     let mut rig = lifting(config, 10);
     let before = *rig.executor.command_rad();
     rig.robot.finger_drag_n = 2.0;
@@ -319,4 +330,42 @@ fn after_a_recovery_the_load_read_at_rest_is_the_one_the_hold_compares_with() {
         hold_after_a_re_squeeze_that_reads_less(false),
         (ExecutorState::Done, ReasonCode::None)
     );
+}
+
+#[test]
+fn a_re_squeeze_an_arm_cannot_reach_ends_where_it_stopped_and_the_lift_goes_on() {
+    // A slip in the lift asks 1 m more of each palm's squeeze: past the other palm and out of
+    // the arm's reach with the palm's orientation held, so its command stops short of it.
+    let config = ExecutorConfig {
+        squeeze_max_travel_m: 1.5,
+        slip_resqueeze_m: 1.0,
+        ..with_lift_slip_recovery()
+    };
+    let timeout_cycles = (config.stage_timeout_s / config.period_s) as usize;
+    let mut rig = lifting(config, 10);
+    let before = *rig.executor.command_rad();
+    rig.robot.finger_drag_n = 2.0;
+    let mut recovery_cycles = 0;
+    while rig.cycle(None, None).state == ExecutorState::Lift {
+        recovery_cycles += usize::from(rig.executor.recovering_from_slip());
+        assert!(
+            recovery_cycles < timeout_cycles / 2,
+            "the recovery never ended"
+        );
+    }
+    assert!(recovery_cycles > 0, "the drag started no recovery");
+    // The left palm went in (toward −y) as far as its arm goes, far short of what was asked.
+    let went_in_m =
+        commanded_left_palm_y_m(&before) - commanded_left_palm_y_m(rig.executor.command_rad());
+    assert!(went_in_m > 0.01, "the left palm went in {went_in_m} m");
+    assert!(
+        went_in_m < 0.5 * config.slip_resqueeze_m,
+        "the left palm went in {went_in_m} m"
+    );
+    // The lift then ended on its own terms (the stand-in's palms, crossed, hold nothing
+    // apart: the load check refuses it), not on the stage's timeout.
+    assert_eq!(rig.executor.state(), ExecutorState::Failed);
+    let fault = rig.executor.fault();
+    assert_eq!(fault.stage(), Some(ExecutorState::Lift), "{fault}");
+    assert_eq!(fault.code(), ReasonCode::NoLoad, "{fault}");
 }

@@ -144,6 +144,10 @@ pub struct ExecutorConfig {
     pub lift_height_m: f64,
     /// Palm speed of the lift, m/s.
     pub lift_speed_mps: f64,
+    /// At the top of the lift the load is judged once neither measured palm moves more than
+    /// this in a cycle, m (palms that lag a harder squeeze's lift were still rising 2.5 cm/s
+    /// at `squeeze_still_motion_m`, and were judged 3–4 cm short of the top).
+    pub lift_settle_motion_m: f64,
     /// Duration of the hold, s.
     pub hold_s: f64,
     /// Any finger force above this faults the executor, N.
@@ -176,9 +180,10 @@ pub struct ExecutorConfig {
     /// watches the load (the ablation `--disable slip_recovery`).
     pub slip_recovery: bool,
     /// Slip recovery in the lift (`recovery.rs`): a slip on the way up pauses the lift for the
-    /// same re-squeeze and re-close, at most `slip_max_recoveries` times; off (the default: on
-    /// the training split it won 6 trials and lost 4 of 104), the lift only rises
-    /// (`bdg demo --enable lift_slip_recovery` switches it on).
+    /// same re-squeeze and re-close, at most `slip_max_recoveries` times; off, the lift only
+    /// rises (`bdg demo --disable lift_slip_recovery`). On since stop 27: on the training split
+    /// 224 of 260 against 217 without it, once a re-squeeze an arm cannot reach no longer
+    /// stalls the lift and the load is judged with the palms at rest.
     pub lift_slip_recovery: bool,
     /// Slip: a hand's closing-finger forces (sum of the five) rising by more than this over
     /// `slip_window_cycles` is the object dragging the fingers down, N.
@@ -193,6 +198,9 @@ pub struct ExecutorConfig {
     /// Recovery: each palm's command moves this much further toward the other one, m (within
     /// what the squeeze left of `squeeze_max_travel_m`).
     pub slip_resqueeze_m: f64,
+    /// The same for a recovery in the lift, m: shallower, since the arms pressing harder still
+    /// have to raise the load (a 15 mm re-squeeze left boxes' palms 3–4 cm under the top).
+    pub lift_slip_resqueeze_m: f64,
     /// Recovery: palm speed of that re-squeeze, m/s.
     pub slip_resqueeze_speed_mps: f64,
     /// Recovery: each closing finger closes further until its force exceeds this, N (below
@@ -240,6 +248,7 @@ impl Default for ExecutorConfig {
             finger_timeout_s: 3.0,
             lift_height_m: 0.10,
             lift_speed_mps: 0.05,
+            lift_settle_motion_m: 0.0001,
             hold_s: 2.0,
             force_ceiling_n: 25.0,
             load_min_n: 1.0,
@@ -250,12 +259,13 @@ impl Default for ExecutorConfig {
             load_grip_kept_fraction: 0.7,
             load_min_rise_fraction: 0.68,
             slip_recovery: true,
-            lift_slip_recovery: false,
+            lift_slip_recovery: true,
             slip_finger_rise_n: 0.6,
             slip_window_cycles: 3,
             slip_grip_loss_m: 0.002,
             slip_check_cycles: 1,
             slip_resqueeze_m: 0.015,
+            lift_slip_resqueeze_m: 0.01,
             slip_resqueeze_speed_mps: 0.15,
             slip_regrip_force_n: 6.0,
             slip_max_recoveries: 2,
@@ -296,7 +306,7 @@ impl ExecutorConfig {
 
     /// Every number finite and in its range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let positive: [(&'static str, f64); 22] = [
+        let positive: [(&'static str, f64); 23] = [
             ("period_s", self.period_s),
             ("palm_speed_fast_mps", self.palm_speed_fast_mps),
             ("palm_speed_slow_mps", self.palm_speed_slow_mps),
@@ -314,6 +324,7 @@ impl ExecutorConfig {
             ("contact_force_n", self.contact_force_n),
             ("finger_timeout_s", self.finger_timeout_s),
             ("lift_speed_mps", self.lift_speed_mps),
+            ("lift_settle_motion_m", self.lift_settle_motion_m),
             ("force_ceiling_n", self.force_ceiling_n),
             ("step_bound_fraction", self.step_bound_fraction),
             ("differential_ik_damping", self.differential_ik_damping),
@@ -332,7 +343,7 @@ impl ExecutorConfig {
                 });
             }
         }
-        let non_negative: [(&'static str, f64); 9] = [
+        let non_negative: [(&'static str, f64); 10] = [
             ("lateral_shoulder_roll_rad", self.lateral_shoulder_roll_rad),
             ("pregrasp_backoff_m", self.pregrasp_backoff_m),
             ("squeeze_min_gap_m", self.squeeze_min_gap_m),
@@ -345,6 +356,7 @@ impl ExecutorConfig {
             ("load_min_n", self.load_min_n),
             ("load_min_held_apart_m", self.load_min_held_apart_m),
             ("slip_resqueeze_m", self.slip_resqueeze_m),
+            ("lift_slip_resqueeze_m", self.lift_slip_resqueeze_m),
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
@@ -514,12 +526,12 @@ mod tests {
             "slip_recovery"
         );
         one_hand.slip_recovery = false;
-        assert_eq!(one_hand.validate(), Ok(()));
-        one_hand.lift_slip_recovery = true;
         assert_eq!(
             one_hand.validate().expect_err("lift recovery").name,
             "lift_slip_recovery"
         );
+        one_hand.lift_slip_recovery = false;
+        assert_eq!(one_hand.validate(), Ok(()));
         let read: ExecutorConfig = toml::from_str("hands = \"left\"").unwrap();
         assert_eq!(read.hands, HandsInUse::Left);
         assert_eq!(read.hands.resting(), Some(Side::Right));

@@ -17,8 +17,8 @@
 //!   hold them apart by `load_grip_kept_fraction` of what it did when the lift began.
 //! - **the palms rose**: palms wedged under or against something that stays down (arms driven
 //!   straight to the goal, without the staged approach) are held far apart and pulled down
-//!   hard, but the lift raises them only part of the way: at the top the lower grasping palm
-//!   must have risen by `load_min_rise_fraction` of `lift_height_m`, midway between the two
+//!   hard, but the lift raises them only part of the way: at the top the grasping palms'
+//!   midpoint must have risen by `load_min_rise_fraction` of `lift_height_m`, midway between the two
 //!   on the training split (10 cm lift, one trial per object: carried 78–95 mm; wedged
 //!   0.4–58 mm, held 0.19–0.34 m apart under 16–447 N).
 //! - **steadiness in the hold**: a carried load stays (within 2–5 % over the 2 s hold on every
@@ -57,7 +57,7 @@ pub struct LoadEvidence {
     pub held_apart_m: f64,
     /// The same when the lift began, m.
     pub held_apart_at_lift_m: f64,
-    /// How far the lower of the grasping measured palms rose since the lift began, m.
+    /// How far the midpoint of the grasping measured palms rose since the lift began, m.
     pub palms_rose_m: f64,
 }
 

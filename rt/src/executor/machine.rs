@@ -107,6 +107,8 @@ pub struct Executor {
     /// whose palms stayed stuck.
     pub(super) measured_palms_at_lift: [Vector3<f64>; 2],
     pub(super) palms_rose_m: f64,
+    /// How far the commanded palms were from the lift's target last cycle (the worse one), m.
+    pub(super) lift_error_m: f64,
     pub(super) slip: SlipDetector,
     pub(super) recovery: SlipRecovery,
 
@@ -167,6 +169,7 @@ impl Executor {
             palms_held_apart_at_lift_m: 0.0,
             measured_palms_at_lift: [Vector3::zeros(); 2],
             palms_rose_m: 0.0,
+            lift_error_m: f64::INFINITY,
             slip: SlipDetector::new(),
             recovery: SlipRecovery::NONE,
             late_wake_excused: false,

@@ -10,11 +10,17 @@
 //! In the lift (`lift_slip_recovery`) a heavy box can slide down between palms that rise:
 //! measured on the held-out boxes, their closing-finger forces rose 0.1–2.3 N a cycle all the
 //! way up while the box lagged 6 cm behind the palms; carried objects' forces stayed level or
-//! fell. A slip there pauses the lift, the same recovery runs, and the lift goes on from where
-//! it stopped; at most `slip_max_recoveries` in the lift (a budget of its own, so the hold keeps
-//! its own), after which the lift goes on and the load check at the top decides. The grip the
-//! load check compares the top with is then the one after the last recovery, not the one the
-//! squeeze left (the recovery widened it on purpose).
+//! fell. A slip there pauses the lift, the same recovery runs (the palms in by
+//! `lift_slip_resqueeze_m`, shallower than the hold's: arms pressing harder still have to raise
+//! the load), and the lift goes on from where it stopped; at most `slip_max_recoveries` in the
+//! lift (a budget of its own, so the hold keeps its own), after which the lift goes on and the
+//! load check at the top decides. The grip the load check compares the top with is then the
+//! one after the last recovery, not the one the squeeze left (the recovery widened it on
+//! purpose).
+//!
+//! A palm whose command stops short of its re-squeeze (an arm joint at its limit: it closes
+//! less than 1 % of the gap in a cycle) keeps what it reached, and the recovery ends; waiting
+//! for it stalled the lift until its 20 s timeout (two held-out trials whose box was up).
 
 use nalgebra::Vector3;
 use shm_schema::{Reason, ReasonCode, Side, DOF};
@@ -26,6 +32,15 @@ use super::slip::{SlipCue, SlipEvidence};
 
 /// Palms this close to their re-squeeze target count as there, m.
 const AT_TARGET_M: f64 = 0.002;
+/// A palm command that got less than this fraction of its distance closer to its target in a
+/// cycle has stopped (an arm joint at its limit holds it short; the damped IK otherwise closes
+/// a few per cent of the gap a cycle): the recovery takes what it reached.
+pub(super) const STALLED_PROGRESS_FRACTION: f64 = 0.01;
+
+/// Whether a command `error_m` from its target, `previous_error_m` the cycle before, has stopped.
+pub(super) fn stalled(previous_error_m: f64, error_m: f64) -> bool {
+    previous_error_m - error_m < STALLED_PROGRESS_FRACTION * previous_error_m
+}
 
 /// The recoveries of one grasp.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,6 +57,8 @@ pub(super) struct SlipRecovery {
     pub(super) resqueezed_m: [f64; 2],
     /// Where the current recovery takes it, m.
     pub(super) target_m: [f64; 2],
+    /// How far each palm's command was from its target last cycle, m.
+    pub(super) previous_error_m: [f64; 2],
     /// Fingers still closing, `[hand][closing digit]`.
     pub(super) closing: [[bool; 5]; 2],
     /// What the last recovery answered.
@@ -56,6 +73,7 @@ impl SlipRecovery {
         settling: false,
         resqueezed_m: [0.0; 2],
         target_m: [0.0; 2],
+        previous_error_m: [f64::INFINITY; 2],
         closing: [[false; 5]; 2],
         last_cue: None,
     };
@@ -94,7 +112,7 @@ impl Executor {
             if let Some(cue) = cue {
                 if self.recovery.count < self.config.slip_max_recoveries {
                     self.recovery.count += 1;
-                    self.begin_recovery(cue);
+                    self.begin_recovery(cue, self.config.slip_resqueeze_m);
                 } else {
                     // Still slipping after every recovery allowed: the load is on its way out.
                     self.enter_failed(Reason::new(
@@ -129,7 +147,7 @@ impl Executor {
             let evidence = self.slip_evidence();
             let cue = self.slip.observe(&evidence, &self.config)?;
             self.recovery.lift_count += 1;
-            self.begin_recovery(cue);
+            self.begin_recovery(cue, self.config.lift_slip_resqueeze_m);
         }
         let desired = self.run_recovery();
         if !self.recovery.active {
@@ -164,7 +182,8 @@ impl Executor {
         }
     }
 
-    fn begin_recovery(&mut self, cue: SlipCue) {
+    /// Start a recovery whose palms go `resqueeze_m` further in.
+    fn begin_recovery(&mut self, cue: SlipCue, resqueeze_m: f64) {
         let recovery = &mut self.recovery;
         recovery.active = true;
         recovery.last_cue = Some(cue);
@@ -172,14 +191,16 @@ impl Executor {
             let hand = side.index();
             let allowance_m =
                 (self.config.squeeze_max_travel_m - self.squeeze[hand].travelled_m).max(0.0);
-            recovery.target_m[hand] =
-                (recovery.resqueezed_m[hand] + self.config.slip_resqueeze_m).min(allowance_m);
+            recovery.target_m[hand] = (recovery.resqueezed_m[hand] + resqueeze_m).min(allowance_m);
             recovery.closing[hand] = [true; 5];
+            recovery.previous_error_m[hand] = f64::INFINITY;
         }
     }
 
     /// One cycle of the recovery; it ends (and the slip check starts again from the new grip)
-    /// once both palms are at their target and no finger is still closing.
+    /// once both palms are at their target, or stopped short of it, and no finger is still
+    /// closing. A palm stopped short keeps what it reached: the lift and the hold then hold it
+    /// there, not at a target the arm cannot reach (which would stall the stage).
     fn run_recovery(&mut self) -> [f64; DOF] {
         let mut desired = self.command_rad;
         let step_m = self.config.slip_resqueeze_speed_mps * self.config.period_s;
@@ -197,7 +218,30 @@ impl Executor {
                 .palm_pose_of(side, &self.command_rad)
                 .translation
                 .vector;
-            palms_there &= resqueezed_m >= target_m && (target - commanded).norm() < AT_TARGET_M;
+            let error_m = (target - commanded).norm();
+            // Progress counts once the target stands still (while it moves the gap is the lag).
+            let previous_error_m = self.recovery.previous_error_m[hand];
+            self.recovery.previous_error_m[hand] = if resqueezed_m >= target_m {
+                error_m
+            } else {
+                f64::INFINITY
+            };
+            if resqueezed_m >= target_m && error_m >= AT_TARGET_M {
+                if !stalled(previous_error_m, error_m) {
+                    palms_there = false;
+                } else {
+                    // Stopped short: keep the re-squeeze the command reached along its line.
+                    let reached_m =
+                        (commanded - reference.start_in_torso - self.lifted_m * Vector3::z())
+                            .dot(&self.squeeze[hand].direction_in_torso);
+                    let kept_m = reached_m.clamp(0.0, target_m);
+                    self.recovery.resqueezed_m[hand] = kept_m;
+                    self.recovery.target_m[hand] = kept_m;
+                    continue;
+                }
+            } else if resqueezed_m < target_m {
+                palms_there = false;
+            }
             let delta = self.track_palm(side, &target, &reference.orientation);
             for (offset, index) in side.arm().enumerate() {
                 desired[index] = self.command_rad[index] + delta[offset];

@@ -8,6 +8,7 @@ use super::ingest::CLOSING_DIGITS;
 use super::load::{carried_load_n, LoadEvidence, LoadPhase, LoadVerdict};
 use super::machine::{Executor, LiftReference, SqueezeProgress};
 use super::plan::{segment_duration, Segment};
+use super::recovery::stalled;
 use bdg_model::{arm_q, ARM_JOINTS};
 
 impl Executor {
@@ -248,11 +249,14 @@ impl Executor {
             self.measured_palms_at_lift[side.index()] = measured;
         }
         self.palms_rose_m = 0.0;
+        self.lift_error_m = f64::INFINITY;
     }
 
     /// Palms up by the lift height, then — palms still — the load check: the next stage runs
     /// only once the object is confirmed carried; a grasp that left it behind ends in Failed.
-    /// A slip on the way pauses the lift for a recovery (`recovery.rs`).
+    /// A slip on the way pauses the lift for a recovery (`recovery.rs`). A command an arm
+    /// joint's limit holds short of the top is judged where it stopped (the check then sees
+    /// how far the palms rose), not waited on until the stage times out.
     pub(super) fn run_lift(&mut self) -> [f64; DOF] {
         if let Some(desired) = self.recover_in_lift() {
             self.carried_load_n = self.measure_load_n();
@@ -282,11 +286,19 @@ impl Executor {
                 desired[index] = self.command_rad[index] + delta[offset];
             }
         }
+        // Progress counts once the target stands still at the top (while it rises the gap is
+        // the lag).
+        let stopped = stalled(self.lift_error_m, worst_error_m);
+        self.lift_error_m = if self.lifted_m >= height {
+            worst_error_m
+        } else {
+            f64::INFINITY
+        };
         self.carried_load_n = self.measure_load_n();
         // The measured palms come to rest too before the check (while they move, the servos'
         // damping adds to the torques the weight is read from).
-        let at_rest = self.measured_palms_at_rest();
-        if self.lifted_m >= height && worst_error_m < 0.002 && at_rest {
+        let at_rest = self.measured_palms_still(self.config.lift_settle_motion_m);
+        if self.lifted_m >= height && (worst_error_m < 0.002 || stopped) && at_rest {
             match self.check_load(LoadPhase::AfterLift) {
                 LoadVerdict::Carrying => self.advance(),
                 LoadVerdict::NoLoad(reason) | LoadVerdict::LostLoad(reason) => {
@@ -340,6 +352,12 @@ impl Executor {
     /// Whether neither measured palm moved more than `squeeze_still_motion_m` since the last
     /// cycle that asked.
     pub(super) fn measured_palms_at_rest(&mut self) -> bool {
+        self.measured_palms_still(self.config.squeeze_still_motion_m)
+    }
+
+    /// Whether neither measured palm moved more than `motion_limit_m` since the last cycle
+    /// that asked.
+    fn measured_palms_still(&mut self, motion_limit_m: f64) -> bool {
         let mut motion_m: f64 = 0.0;
         for side in Side::BOTH {
             let measured = self
@@ -350,7 +368,7 @@ impl Executor {
             motion_m = motion_m.max((measured - *previous).norm());
             *previous = measured;
         }
-        motion_m < self.config.squeeze_still_motion_m
+        motion_m < motion_limit_m
     }
 
     /// Vertical load on the grasping palms from the measured joint torques, N (NaN when the
@@ -382,16 +400,21 @@ impl Executor {
         separation(&self.measured_rad) - separation(&self.command_rad)
     }
 
-    /// How far the lower of the grasping measured palms rose since the lift began, m.
+    /// How far the midpoint of the grasping measured palms rose since the lift began, m (one
+    /// hand: its palm). The midpoint, not the lower palm: an object that turned in the grip
+    /// while the lift paused for a recovery leaves one palm low and the other high.
     fn measure_palms_rose_m(&self) -> f64 {
-        Side::BOTH
+        let (sum_m, palms) = Side::BOTH
             .into_iter()
             .filter(|side| self.config.hands.grasps_with(*side))
             .map(|side| {
                 self.palm_pose_of(side, &self.measured_rad).translation.z
                     - self.measured_palms_at_lift[side.index()].z
             })
-            .fold(f64::INFINITY, f64::min)
+            .fold((0.0, 0.0), |(sum_m, palms), rose_m| {
+                (sum_m + rose_m, palms + 1.0)
+            });
+        sum_m / palms
     }
 
     fn check_load(&mut self, phase: LoadPhase) -> LoadVerdict {

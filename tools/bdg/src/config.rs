@@ -381,7 +381,8 @@ mod tests {
 
     #[test]
     fn one_hand_needs_the_executor_and_the_synthesis_to_agree() {
-        let shipped = "[executor]\nhands = \"right\"\nslip_recovery = false\n\
+        let shipped =
+            "[executor]\nhands = \"right\"\nslip_recovery = false\nlift_slip_recovery = false\n\
                        [executor.stages]\nsqueeze = false\n";
         let error = StackConfig::parse_named(shipped, "t.toml").expect_err("no one-hand synthesis");
         let text = format!("{error:#}");

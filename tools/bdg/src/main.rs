@@ -140,12 +140,12 @@ pub struct DemoArgs {
     #[arg(long)]
     pub lock_step: bool,
     /// Switch stages off (ablations): any of approach, hand_preshape, squeeze, finger_close,
-    /// lift, hold, and slip_recovery (the hold's re-squeeze on a slip).
+    /// lift, hold, slip_recovery (the hold's re-squeeze on a slip) and lift_slip_recovery
+    /// (the lift's).
     #[arg(long, value_delimiter = ',')]
     pub disable: Vec<String>,
-    /// Switch on what the configuration leaves off, by the same names: lift_slip_recovery (the
-    /// lift paused for a re-squeeze on a slip; off as shipped: it did not raise the training
-    /// split's success). `--disable` wins over it.
+    /// Switch on what a configuration file left off, by the same names (every one is on as
+    /// shipped). `--disable` wins over it.
     #[arg(long, value_delimiter = ',')]
     pub enable: Vec<String>,
     /// Service prefix (default: one unique to this run).

@@ -111,17 +111,17 @@ pub const VARIANTS: &[Variant] = &[
         ..variant("no_planning", "without motion planning (straight from q0 to q*)")
     },
     Variant {
-        stages_off: &["slip_recovery"],
+        stages_off: &["slip_recovery", "lift_slip_recovery"],
         ..variant(
             "no_slip_recovery",
-            "without the slip recovery in the hold (re-squeeze and re-close on a detected slip)",
+            "without the slip recovery, in the lift and the hold (re-squeeze and re-close on a detected slip)",
         )
     },
     Variant {
-        stages_on: &["lift_slip_recovery"],
+        stages_off: &["lift_slip_recovery"],
         ..variant(
-            "lift_slip_recovery",
-            "with the slip recovery in the lift, off as shipped (the lift pauses to re-squeeze and re-close on a detected slip)",
+            "no_lift_slip_recovery",
+            "without the slip recovery in the lift, the hold's kept (the lift does not pause to re-squeeze on a slip)",
         )
     },
     Variant {
@@ -375,14 +375,14 @@ mod tests {
             .apply_to_config(&mut config, 7)
             .unwrap();
         assert!(!config.inference.refine.enabled);
-        // A switch the shipped configuration leaves off, switched on by its variant only.
-        assert!(!base.executor.lift_slip_recovery);
+        // The lift's recovery alone off, or both.
+        assert!(base.executor.lift_slip_recovery && base.executor.slip_recovery);
         let mut config = base.clone();
-        by_name("lift_slip_recovery")
+        by_name("no_lift_slip_recovery")
             .unwrap()
             .apply_to_config(&mut config, 7)
             .unwrap();
-        assert!(config.executor.lift_slip_recovery && config.executor.slip_recovery);
+        assert!(!config.executor.lift_slip_recovery && config.executor.slip_recovery);
         let mut config = base.clone();
         by_name("no_slip_recovery")
             .unwrap()
