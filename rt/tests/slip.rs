@@ -10,6 +10,7 @@ use bdg_model::{arm_q, RobotModel};
 use bdg_rt::executor::slip::SlipCue;
 use bdg_rt::executor::ExecutorConfig;
 use common::{goal, grasp_set, FakeObject, Rig};
+use nalgebra::Vector3;
 use shm_schema::{ExecutorState, ReasonCode, Side, DOF, JOINT_LIMITS};
 
 const MAX_CYCLES: usize = 3000;
@@ -43,24 +44,19 @@ fn lifting(config: ExecutorConfig, cycles: usize) -> Rig {
     cycles_into(config, ExecutorState::Lift, cycles)
 }
 
-/// Height of the commanded left palm, m.
-fn commanded_palm_z_m(command: &[f64; DOF]) -> f64 {
+/// Position of the commanded left palm in the torso frame, m.
+fn commanded_left_palm_m(command: &[f64; DOF]) -> Vector3<f64> {
     let model = RobotModel::own().expect("own model");
     model
         .arm(Side::Left)
         .palm_pose(&arm_q(Side::Left, command))
         .translation
-        .z
+        .vector
 }
 
-/// Sideways position of the commanded left palm in the torso frame, m.
-fn commanded_left_palm_y_m(command: &[f64; DOF]) -> f64 {
-    let model = RobotModel::own().expect("own model");
-    model
-        .arm(Side::Left)
-        .palm_pose(&arm_q(Side::Left, command))
-        .translation
-        .y
+/// Height of the commanded left palm, m.
+fn commanded_palm_z_m(command: &[f64; DOF]) -> f64 {
+    commanded_left_palm_m(command).z
 }
 
 /// Distance between the commanded palms, m.
@@ -209,7 +205,7 @@ fn a_slip_in_the_lift_pauses_it_for_a_re_squeeze_and_the_lift_goes_on() {
     let squeezed_m =
         commanded_separation_m(&before) - commanded_separation_m(rig.executor.command_rad());
     assert!(
-        (squeezed_m - 2.0 * config.slip_resqueeze_m).abs() < 0.003,
+        (squeezed_m - 2.0 * config.lift_slip_resqueeze_m).abs() < 0.003,
         "the palms' commands came {squeezed_m} m closer"
     );
     let rise_m = highest_while_recovering_m - commanded_palm_z_m(&before);
@@ -232,7 +228,7 @@ fn a_slip_in_the_lift_pauses_it_for_a_re_squeeze_and_the_lift_goes_on() {
     let squeezed_m =
         commanded_separation_m(&before) - commanded_separation_m(rig.executor.command_rad());
     assert!(
-        (squeezed_m - 2.0 * config.slip_resqueeze_m).abs() < 0.003,
+        (squeezed_m - 2.0 * config.lift_slip_resqueeze_m).abs() < 0.003,
         "the deeper squeeze was not kept through the lift: {squeezed_m} m"
     );
     // The steady drag after the recovery is no slip in the hold.
@@ -338,7 +334,7 @@ fn a_re_squeeze_an_arm_cannot_reach_ends_where_it_stopped_and_the_lift_goes_on()
     // the arm's reach with the palm's orientation held, so its command stops short of it.
     let config = ExecutorConfig {
         squeeze_max_travel_m: 1.5,
-        slip_resqueeze_m: 1.0,
+        lift_slip_resqueeze_m: 1.0,
         ..with_lift_slip_recovery()
     };
     let timeout_cycles = (config.stage_timeout_s / config.period_s) as usize;
@@ -356,10 +352,10 @@ fn a_re_squeeze_an_arm_cannot_reach_ends_where_it_stopped_and_the_lift_goes_on()
     assert!(recovery_cycles > 0, "the drag started no recovery");
     // The left palm went in (toward −y) as far as its arm goes, far short of what was asked.
     let went_in_m =
-        commanded_left_palm_y_m(&before) - commanded_left_palm_y_m(rig.executor.command_rad());
+        commanded_left_palm_m(&before).y - commanded_left_palm_m(rig.executor.command_rad()).y;
     assert!(went_in_m > 0.01, "the left palm went in {went_in_m} m");
     assert!(
-        went_in_m < 0.5 * config.slip_resqueeze_m,
+        went_in_m < 0.5 * config.lift_slip_resqueeze_m,
         "the left palm went in {went_in_m} m"
     );
     // The lift then ended on its own terms (the stand-in's palms, crossed, hold nothing
