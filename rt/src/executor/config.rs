@@ -182,7 +182,7 @@ pub struct ExecutorConfig {
     /// Slip recovery in the lift (`recovery.rs`): a slip on the way up pauses the lift for the
     /// same re-squeeze and re-close, at most `slip_max_recoveries` times; off, the lift only
     /// rises (`bdg demo --disable lift_slip_recovery`). On since stop 27: on the training split
-    /// 224 of 260 against 217 without it, once a re-squeeze an arm cannot reach no longer
+    /// 227 of 260 against 217 without it, once a re-squeeze an arm cannot reach no longer
     /// stalls the lift and the load is judged with the palms at rest.
     pub lift_slip_recovery: bool,
     /// Slip: a hand's closing-finger forces (sum of the five) rising by more than this over

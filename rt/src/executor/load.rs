@@ -18,9 +18,11 @@
 //! - **the palms rose**: palms wedged under or against something that stays down (arms driven
 //!   straight to the goal, without the staged approach) are held far apart and pulled down
 //!   hard, but the lift raises them only part of the way: at the top the grasping palms'
-//!   midpoint must have risen by `load_min_rise_fraction` of `lift_height_m`, midway between the two
-//!   on the training split (10 cm lift, one trial per object: carried 78–95 mm; wedged
-//!   0.4–58 mm, held 0.19–0.34 m apart under 16–447 N).
+//!   midpoint must have risen by `load_min_rise_fraction` of `lift_height_m`, chosen midway
+//!   between the two for the lower palm on the training split (10 cm lift, one trial per
+//!   object: carried 78–95 mm; wedged 0.4–58 mm, held 0.19–0.34 m apart under 16–447 N). The
+//!   midpoint (since stop 27) passes a box turned in the grip, but also one palm wedged while
+//!   the other came free (README: a regression, not fixed).
 //! - **steadiness in the hold**: a carried load stays (within 2–5 % over the 2 s hold on every
 //!   scene). Palms stuck by friction to an object too heavy to leave the table also feel a pull,
 //!   and also stay held apart, but that pull relaxes as the contact creeps (25 kg objects:
